@@ -30,6 +30,7 @@ from . import (
     replay,
     soak,
     trim_report,
+    turbulence,
 )
 from .can_hub import HubError
 from .cli_args import OneLineParser
@@ -64,6 +65,7 @@ SUBCOMMANDS = (
     campaign,
     faults,
     soak,
+    turbulence,
     demo,
 )
 

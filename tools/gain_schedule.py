@@ -107,10 +107,48 @@ def build_schedule(
         kw = dict(design_kw)
         if tuning is not False and "eps" not in kw and "p" not in kw:
             kw["eps"], kw["p"] = tuned_eps_p(float(w), tuple(outputs), tuning)
-        out.append(design(tr, outputs=outputs, dt=dt, **kw))
+        d = design(tr, outputs=outputs, dt=dt, **kw)
+        if "roll" in outputs and len(outputs) > 1 and closed_loop_decay(d) < ROLL_MIN_DECAY:
+            d = _without_roll(tr, d, outputs, dt, kw)
+        out.append(d)
         if progress:
             progress(i + 1, len(winds), w)
     return out
+
+
+#: Slowest closed-loop decay rate (1/s) a point must have to keep roll as an output. Roll
+#: acts through the slow sway / yaw modes (G(0)'s roll row is small), and at low wind the
+#: LQR's slowest pole (-0.019 /s at 4 m/s) sits so close to the roll integral's that the
+#: Davison separation fails: the square design is unstable at 4 m/s even with eps 0.01 /s
+#: and, flown in Dryden turbulence at scale 0.5, rolls 12-14 deg and slackens an aft line a
+#: quarter of the time, where the altitude-pitch design holds both lines taut.
+ROLL_MIN_DECAY = 0.005
+
+
+def closed_loop_decay(d: Design) -> float:
+    """The slowest decay rate (1/s) of a design's closed loop: -max Re of the continuous
+    eigenvalues, or of the discrete ones' logarithms over dt if that is smaller."""
+    cont = -float(np.max(np.real(d.eig_closed)))
+    disc = -float(np.log(np.max(np.abs(d.eig_closed_discrete)))) / d.dt
+    return min(cont, disc)
+
+
+def _without_roll(tr, d3: Design, outputs, dt, kw) -> Design:
+    """The same point designed without the roll output (its eps and p entries dropped)."""
+    keep = [j for j, o in enumerate(outputs) if o != "roll"]
+    kw2 = dict(kw)
+    for key in ("eps", "p"):
+        v = kw2.get(key)
+        if v is not None and np.ndim(v) > 0 and len(v) == len(outputs):
+            kw2[key] = [v[j] for j in keep]
+    d = design(tr, outputs=tuple(outputs[j] for j in keep), dt=dt, **kw2)
+    log.warning(
+        "%g m/s: roll left out of this schedule point (closed loop with roll decays at "
+        "%.4f /s, below %g /s); altitude and pitch only",
+        d.wind_speed, closed_loop_decay(d3), ROLL_MIN_DECAY,
+    )  # fmt: skip
+    d.extra["roll_left_out"] = {"decay_with_roll": closed_loop_decay(d3)}
+    return d
 
 
 def schedule_params(designs: list[Design]) -> dict[str, float]:

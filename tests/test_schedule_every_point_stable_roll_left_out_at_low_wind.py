@@ -1,0 +1,71 @@
+"""Every point of the default gain schedule is a stable closed loop, assembled here from its
+matrices (continuous with K, and the discrete loop the firmware runs); roll is an output only
+where its loop decays, and at 4 m/s the square (altitude, pitch, roll) design, rebuilt here,
+is unstable: that is why the schedule leaves roll out there."""
+
+import math
+
+import numpy as np
+import pytest
+
+from plant_sim.trim import trim
+from plant_sim.vehicle import load_vehicle
+from tools.control_design import design
+from tools.gain_schedule import ROLL_MIN_DECAY, build_schedule, tuned_eps_p
+
+
+@pytest.fixture(scope="module")
+def schedule():
+    return build_schedule(load_vehicle())
+
+
+def _closed_loops(d):
+    m = d.C.shape[0]
+    a = np.block(
+        [[d.A - d.B @ d.K - d.B @ d.Kp @ d.C, d.B @ d.Ki], [-d.C, np.zeros((m, m))]]
+    )
+    phi = np.block(
+        [[d.Ad - d.Bd @ d.Kd - d.Bd @ d.Kp @ d.C, d.Bd @ d.Ki], [-d.dt * d.C, np.eye(m)]]
+    )
+    return np.linalg.eigvals(a), np.linalg.eigvals(phi)
+
+
+def test_every_point_stable_from_its_matrices(schedule):
+    assert [d.wind_speed for d in schedule][0] == 4.0 and len(schedule) == 10
+    for d in schedule:
+        ev, evd = _closed_loops(d)
+        assert ev.real.max() < 0, d.wind_speed
+        assert np.abs(evd).max() < 1, d.wind_speed
+
+
+def test_roll_left_out_only_where_its_loop_does_not_decay(schedule):
+    veh = load_vehicle()
+    dropped = [d.wind_speed for d in schedule if "roll" not in d.output_names]
+    assert dropped == [4.0]
+    for d in schedule:
+        if "roll" in d.output_names:
+            ev, evd = _closed_loops(d)
+            assert -ev.real.max() >= ROLL_MIN_DECAY, d.wind_speed
+            assert -np.log(np.abs(evd).max()) / d.dt >= ROLL_MIN_DECAY, d.wind_speed
+    # The square design at 4 m/s, rebuilt with the schedule's own eps and p: a growing mode.
+    outs = ("altitude", "pitch", "roll")
+    eps, p = tuned_eps_p(4.0, outs)
+    d3 = design(trim(veh, 4.0, 150.0, math.radians(10.0)), outputs=outs, eps=eps, p=p)
+    ev, evd = _closed_loops(d3)
+    assert ev.real.max() > 0 and np.abs(evd).max() > 1
+    slowest = min(-ev.real.max(), -np.log(np.abs(evd).max()) / d3.dt)
+    assert schedule[0].extra["roll_left_out"]["decay_with_roll"] == pytest.approx(
+        slowest, rel=1e-6
+    )
+
+
+def test_schedule_parameters_have_a_zero_roll_column_where_roll_is_left_out(schedule):
+    from firmware.parameters import schedule_names
+    from tools.gain_schedule import schedule_params
+
+    params = schedule_params(schedule)
+    roll_column = [n for n in schedule_names(0)["KI"] if n.endswith("_2")]
+    assert len(roll_column) == 3
+    assert [params[n] for n in roll_column] == [0.0, 0.0, 0.0]
+    roll_column_6 = [n for n in schedule_names(1)["KI"] if n.endswith("_2")]
+    assert any(params[n] != 0.0 for n in roll_column_6)
