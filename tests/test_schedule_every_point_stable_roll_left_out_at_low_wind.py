@@ -21,9 +21,7 @@ def schedule():
 
 def _closed_loops(d):
     m = d.C.shape[0]
-    a = np.block(
-        [[d.A - d.B @ d.K - d.B @ d.Kp @ d.C, d.B @ d.Ki], [-d.C, np.zeros((m, m))]]
-    )
+    a = np.block([[d.A - d.B @ d.K - d.B @ d.Kp @ d.C, d.B @ d.Ki], [-d.C, np.zeros((m, m))]])
     phi = np.block(
         [[d.Ad - d.Bd @ d.Kd - d.Bd @ d.Kp @ d.C, d.Bd @ d.Ki], [-d.dt * d.C, np.eye(m)]]
     )
@@ -54,9 +52,7 @@ def test_roll_left_out_only_where_its_loop_does_not_decay(schedule):
     ev, evd = _closed_loops(d3)
     assert ev.real.max() > 0 and np.abs(evd).max() > 1
     slowest = min(-ev.real.max(), -np.log(np.abs(evd).max()) / d3.dt)
-    assert schedule[0].extra["roll_left_out"]["decay_with_roll"] == pytest.approx(
-        slowest, rel=1e-6
-    )
+    assert schedule[0].extra["roll_left_out"]["decay_with_roll"] == pytest.approx(slowest, rel=1e-6)
 
 
 def test_schedule_parameters_have_a_zero_roll_column_where_roll_is_left_out(schedule):

@@ -287,7 +287,8 @@ def format_soak(s: dict) -> str:
             if not r["ok"]:
                 lines.append(
                     f"  NOT OK: {r['case']} at {r['start']:.0f} s: fired {r['fired']}, "
-                    f"detected after {r['detected_after_s']}, recovered after {r['recovered_after_s']}"
+                    f"detected after {r['detected_after_s']}, "
+                    f"recovered after {r['recovered_after_s']}"
                 )
     return "\n".join(lines)
 

@@ -79,9 +79,7 @@ def run_sweep(winds, scale: float, minutes: float, seed: int, out_dir: Path,
         res = run_in_process(sc, values, run_dir, log_rate=20.0)
         hist = res["firmware"]["failsafes"]["history"]
         row = {"wind_mps": w, **tension_metrics(read_truth(run_dir / "truth.csv"))}
-        row["tension_failsafes"] = sum(
-            len(h) for n, h in hist.items() if n.startswith("tether ")
-        )
+        row["tension_failsafes"] = sum(len(h) for n, h in hist.items() if n.startswith("tether "))
         row["other_failsafes"] = sorted(n for n in hist if not n.startswith("tether "))
         rows.append(row)
         if progress:
@@ -139,7 +137,8 @@ def _handler(args) -> int:
 
     def progress(i, n, row):
         print(f"  [{i}/{n}] {row['wind_mps']:g} m/s: slack {row['slack_pct']:.2f} %, "
-              f"min tension p1 {row['min_tension_p1_N']:.0f} N", file=sys.stderr, flush=True)  # fmt: skip
+              f"min tension p1 {row['min_tension_p1_N']:.0f} N", file=sys.stderr,
+              flush=True)  # fmt: skip
 
     winds = DEFAULT_WINDS
     if args.winds:
