@@ -1,14 +1,14 @@
-"""The soak in lockstep (``lta soak``): turbulent wind whose mean wanders over 4-25 m/s, a
-random fault of the failsafe table every five minutes, an operator on MAVLink (heartbeat
-every second, a set-point every three minutes). No crash, no unhandled exception, every
-fault detected by its rule within its stated time and recovered before the next, no
-failsafe without a fault (the tension rules aside: in turbulence the tethers of this
-controller go slack now and then, and the soak reports how often), and the full log
-written.
+"""The soak in lockstep (``lta soak --hours 6 --seed 2``): six hours of turbulent wind whose
+mean wanders over 4-25 m/s, a random fault of the failsafe table every five minutes, an
+operator on MAVLink (heartbeat every second, a set-point every three minutes). No crash, no
+unhandled exception, every fault detected by its rule within its stated time and recovered
+before the next, no failsafe without a fault (the tension rules aside: the soak reports how
+often a tether went slack, and bounds it), every operator command accepted, and the full
+log written.
 
-The suite flies one hour (seed 3). Six hours (``lta soak --hours 6``) do not pass yet: over
-hours in turbulence this controller loses its tethers' tension often enough that the
-flight degenerates (see the session note); the plan of six hours is checked here.
+Before the schedule left roll out at 4 m/s (its square design is unstable there) this very
+soak had a tether slack 20 % of the time, flew from the ground to 531 m and missed 5 of its
+72 faults.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from tools.soak import format_soak, run_lockstep_soak, soak_plan
 
 DATA = Path(__file__).parent / "data"
 HOURS = 6.0  # the plan
-SOAK_HOURS, SOAK_SEED = 1.0, 3  # the flight
+SOAK_HOURS, SOAK_SEED = 6.0, 2  # the flight: the plan
 
 
 def test_plan_is_seeded_and_covers_the_envelope():
@@ -44,7 +44,7 @@ def test_soak_every_fault_detected_and_recovered(tmp_path_factory, tmp_path):
     gains, _ = session_params(tmp_path_factory, DATA / "quantised_steps.toml")
 
     def progress(t, total):
-        if t % 600.0 < 10.0:
+        if t % 1800.0 < 10.0:
             print(f"  soak t = {t / 3600:.1f} h", flush=True)
 
     s = run_lockstep_soak(SOAK_HOURS, SOAK_SEED, tmp_path, gains=str(gains), progress=progress)
@@ -55,10 +55,12 @@ def test_soak_every_fault_detected_and_recovered(tmp_path_factory, tmp_path):
     assert not bad, bad
     assert s["unexplained_failsafes"] == []
     assert s["active_at_end"] == []
-    assert 50.0 < s["altitude_range_m"][0] and s["altitude_range_m"][1] < 200.0  # it flew
+    assert 100.0 < s["altitude_range_m"][0] and s["altitude_range_m"][1] < 200.0  # it flew
+    assert s["slack_time_fraction"] < 0.02  # 0.43 % here: the slack fault and wind steps
     assert s["sync_gaps"] == 0 and s["scheduler"]["ticks"] == int(SOAK_HOURS * 3600 * 100)
     acc = s["command_acks"].get("MAV_RESULT_ACCEPTED", 0)
     assert acc >= 0.9 * s["commands_sent"] > 0  # (commands sent while the link is cut are lost)
+    assert "MAV_RESULT_DENIED" not in s["command_acks"]  # no set-point refused by a failsafe
     # The full log: the truth and the firmware log at 10 Hz to the end, every event.
     for name in ("truth.csv", "firmware_log.csv"):
         with (tmp_path / name).open() as f:

@@ -37,9 +37,10 @@ WIND_STEP_S = 120.0  # s between changes of the mean wind
 FAULT_EVERY_S = 300.0  # s: one fault per slot, at a random time inside it
 COMMAND_EVERY_S = 180.0  # s between operator set-points
 ENVELOPE = (4.0, 25.0)  # m/s
-# Dryden scale of the soak: 0.5, the fault table's. At 1.0 this controller (designed, as
-# the paper's, for steady wind) lets a tether go slack about a third of the time at
-# 4-20 m/s: turbulence rejection is work for the controller, not for the failsafes.
+# Dryden scale of the soak: 0.5, the fault table's. There (``lta turbulence --scale 0.5``)
+# no tether goes slack at any mean wind of 4-25 m/s; at 1.0 one is slack 4-8 % of the time
+# at 8-15 m/s and the shroud rolls over at 17.5-25 m/s, gusts the winches' 1 m/s cannot
+# answer: turbulence at full scale is work for the controller, not for the failsafes.
 TURBULENCE = 0.5
 # Every case that needs no parameter of its own (the storm is too long for a slot).
 SOAK_CASES = tuple(c for c in FAULT_TABLE if c.name != "wind_over_envelope" and not c.extra)
