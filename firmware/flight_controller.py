@@ -51,6 +51,9 @@ MODE_NAMES = {
 OUTPUT_C = np.zeros((3, 18))
 OUTPUT_C[0, 11], OUTPUT_C[1, 7], OUTPUT_C[2, 6] = -1.0, 1.0, 1.0
 WIND_FILTER_TC = 10.0  # s: the schedule follows the mean wind, not the gusts
+# A roll set-point within this of level is accepted where roll is not controlled (level is
+# what the symmetric trim flies; the ground stations send roll 0 with every pitch command).
+ROLL_LEVEL_TOL = math.radians(0.5)
 #: estimator input fed by each sensor frame (the failsafes name the input that failed)
 FRAME_SOURCE = {
     "IMU_Attitude": "imu_att", "IMU_Rates": "imu_rate", "GNSS_Altitude": "alt",
@@ -242,6 +245,12 @@ class FlightController:
             )
         if abs(rol) > math.radians(p["ENV_ROLL_MAX"]):
             return f"roll {math.degrees(rol):.1f} deg beyond +-{p['ENV_ROLL_MAX']:g} deg"
+        if roll is not None and abs(roll) > ROLL_LEVEL_TOL and not self.roll_controlled():
+            return (
+                f"roll {math.degrees(roll):.1f} deg: roll is not a controlled output at "
+                f"{self.wind_f or 0.0:.1f} m/s (the gain schedule leaves it out there); "
+                "only 0 is accepted"
+            )
         # Tether needed: at least the altitude plus the trim's downwind drift, on every drum.
         need = alt + max(0.0, float(np.max(self.x_est[12:15])) + self.x_est[11])
         if need > p["ENV_TETHER_MAX"]:
@@ -255,6 +264,11 @@ class FlightController:
             f"roll {math.degrees(rol):.1f} deg"
         )
         return None
+
+    def roll_controlled(self) -> bool:
+        """Whether the gains in force act on the roll error (the schedule leaves roll out
+        at the points where its loop would not decay: there the roll column is zero)."""
+        return bool(np.any(np.abs(self.ctl.Ki[:, 2]) > 0.0))
 
     def _bumpless(self):
         """Preload the integral so the first command after a switch is the current one."""

@@ -1,7 +1,8 @@
 """Every point of the default gain schedule is a stable closed loop, assembled here from its
 matrices (continuous with K, and the discrete loop the firmware runs); roll is an output only
-where its loop decays, and at 4 m/s the square (altitude, pitch, roll) design, rebuilt here,
-is unstable: that is why the schedule leaves roll out there."""
+where its loop decays fast enough, and at 4 m/s the square (altitude, pitch, roll) design,
+rebuilt here, is unstable: that is why the schedule leaves roll out there (and at 6 m/s,
+where it decays at only 0.005 /s)."""
 
 import math
 
@@ -39,7 +40,7 @@ def test_every_point_stable_from_its_matrices(schedule):
 def test_roll_left_out_only_where_its_loop_does_not_decay(schedule):
     veh = load_vehicle()
     dropped = [d.wind_speed for d in schedule if "roll" not in d.output_names]
-    assert dropped == [4.0]
+    assert dropped == [4.0, 6.0]
     for d in schedule:
         if "roll" in d.output_names:
             ev, evd = _closed_loops(d)
@@ -63,5 +64,16 @@ def test_schedule_parameters_have_a_zero_roll_column_where_roll_is_left_out(sche
     roll_column = [n for n in schedule_names(0)["KI"] if n.endswith("_2")]
     assert len(roll_column) == 3
     assert [params[n] for n in roll_column] == [0.0, 0.0, 0.0]
-    roll_column_6 = [n for n in schedule_names(1)["KI"] if n.endswith("_2")]
-    assert any(params[n] != 0.0 for n in roll_column_6)
+    assert [params[n] for n in schedule_names(1)["KI"] if n.endswith("_2")] == [0.0] * 3
+    roll_column_8 = [n for n in schedule_names(2)["KI"] if n.endswith("_2")]
+    assert any(params[n] != 0.0 for n in roll_column_8)
+
+
+def test_six_metres_per_second_square_design_decays_too_slowly(schedule):
+    outs = ("altitude", "pitch", "roll")
+    eps, p = tuned_eps_p(6.0, outs)
+    d3 = design(trim(load_vehicle(), 6.0, 150.0, math.radians(10.0)), outputs=outs, eps=eps, p=p)
+    ev, evd = _closed_loops(d3)
+    slowest = min(-ev.real.max(), -np.log(np.abs(evd).max()) / d3.dt)
+    assert 0.0 < slowest < ROLL_MIN_DECAY  # stable, but slower than a 133 s time constant
+    assert schedule[1].extra["roll_left_out"]["decay_with_roll"] == pytest.approx(slowest, rel=1e-6)

@@ -119,10 +119,13 @@ def build_schedule(
 #: Slowest closed-loop decay rate (1/s) a point must have to keep roll as an output. Roll
 #: acts through the slow sway / yaw modes (G(0)'s roll row is small), and at low wind the
 #: LQR's slowest pole (-0.019 /s at 4 m/s) sits so close to the roll integral's that the
-#: Davison separation fails: the square design is unstable at 4 m/s even with eps 0.01 /s
-#: and, flown in Dryden turbulence at scale 0.5, rolls 12-14 deg and slackens an aft line a
-#: quarter of the time, where the altitude-pitch design holds both lines taut.
-ROLL_MIN_DECAY = 0.005
+#: Davison separation fails: the square design is unstable at 4 m/s (even with eps 0.01 /s)
+#: and decays at only 0.005 /s at 6 m/s. Flown in Dryden turbulence at scale 0.5 for 10 min
+#: (``lta turbulence``), those two rolled up to 14 deg and slackened an aft line 23 % and
+#: 5 % of the time, where the altitude-pitch design held every line above 240 N; at 8 m/s
+#: (0.009 /s) and above, the square design held the lines as well. So a point keeps roll
+#: only if its loop decays faster than a 133 s time constant.
+ROLL_MIN_DECAY = 0.0075
 
 
 def closed_loop_decay(d: Design) -> float:
