@@ -19,7 +19,7 @@ from pathlib import Path
 
 from rig_files import session_params
 
-from tools.soak import format_soak, run_lockstep_soak, soak_plan
+from tools.soak import format_soak, run_lockstep_soak, soak_failures, soak_plan
 
 DATA = Path(__file__).parent / "data"
 HOURS = 6.0  # the plan
@@ -50,6 +50,7 @@ def test_soak_every_fault_detected_and_recovered(tmp_path_factory, tmp_path):
     s = run_lockstep_soak(SOAK_HOURS, SOAK_SEED, tmp_path, gains=str(gains), progress=progress)
     print(format_soak(s))
     assert s["error"] is None
+    assert soak_failures(s) == []  # the verdict of ``lta soak``
     assert s["faults_injected"] >= 10 * SOAK_HOURS
     bad = [r for r in s["faults"] if not r["ok"]]
     assert not bad, bad

@@ -267,6 +267,28 @@ def run_lockstep_soak(
     return summary
 
 
+def soak_failures(s: dict) -> list[str]:
+    """Why a lockstep soak fails (empty: it passed): an exception, a fault not detected or
+    not recovered, a failsafe with no fault, one still active at the end, or a flight that
+    left the air (the plant has no ground: an altitude below 0 m is a crash)."""
+    why = []
+    if s["error"] is not None:
+        why.append(f"error: {s['error']}")
+    if "faults" not in s:
+        return why
+    if s["faults_ok"] != s["faults_injected"]:
+        why.append(f"{s['faults_injected'] - s['faults_ok']} faults not detected and recovered")
+    if s["unexplained_failsafes"]:
+        why.append(f"{len(s['unexplained_failsafes'])} failsafes with no fault")
+    if s["active_at_end"]:
+        why.append(f"failsafes active at the end: {', '.join(s['active_at_end'])}")
+    if s["altitude_range_m"][0] <= 0.0:
+        why.append(
+            f"the shroud reached the ground (lowest altitude {s['altitude_range_m'][0]:.1f} m)"
+        )
+    return why
+
+
 def format_soak(s: dict) -> str:
     lines = [
         f"lockstep soak: {s['hours']:g} h simulated in {s['wall_seconds']:.0f} s "
@@ -311,8 +333,9 @@ def _handler(args) -> int:
     s = run_lockstep_soak(args.hours, args.seed, out, gains=args.gains, log_rate=args.log_rate,
                           progress=progress)  # fmt: skip
     print(format_soak(s))
-    ok = s["error"] is None and s.get("faults_ok") == s.get("faults_injected")
-    return 0 if ok else 1
+    why = soak_failures(s)
+    print("PASS" if not why else "FAIL: " + "; ".join(why))
+    return 0 if not why else 1
 
 
 def add_parser(subparsers):
