@@ -8,7 +8,9 @@ log written.
 
 Before the schedule left roll out at 4 m/s (its square design is unstable there) this very
 soak had a tether slack 20 % of the time, flew from the ground to 531 m and missed 5 of its
-72 faults.
+72 faults. Seeds 1 and 3 do not pass yet: each loses the shroud once at 13-21 m/s after a
+fault (a line slipping, a winch stalling during a climb) sets off a roll departure that the
+winches, at their 1 m/s, cannot catch (see the session note); seed 2 is the one flown here.
 """
 
 from __future__ import annotations
