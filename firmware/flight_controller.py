@@ -246,10 +246,11 @@ class FlightController:
         if abs(rol) > math.radians(p["ENV_ROLL_MAX"]):
             return f"roll {math.degrees(rol):.1f} deg beyond +-{p['ENV_ROLL_MAX']:g} deg"
         if roll is not None and abs(roll) > ROLL_LEVEL_TOL and not self.roll_controlled():
+            # Before the first anemometer frame the gains in force are the lowest point's.
+            wind = self.schedule.wind[0] if self.wind_f is None else self.wind_f
             return (
                 f"roll {math.degrees(roll):.1f} deg: roll is not a controlled output at "
-                f"{self.wind_f or 0.0:.1f} m/s (the gain schedule leaves it out there); "
-                "only 0 is accepted"
+                f"{wind:.1f} m/s (the gain schedule leaves it out there); only 0 is accepted"
             )
         # Tether needed: at least the altitude plus the trim's downwind drift, on every drum.
         need = alt + max(0.0, float(np.max(self.x_est[12:15])) + self.x_est[11])

@@ -1,5 +1,6 @@
 """A roll set-point is refused, with the reason, where the gain schedule leaves roll out
-(4 and 6 m/s: the roll column of the integral gain is zero there), while level (0 deg) is
+(4 and 6 m/s: the roll column of the integral gain is zero there; the parameter file's
+zero columns are checked in test_schedule_every_point_stable_...), while level (0 deg) is
 accepted; where roll is controlled (12.5 m/s) the same set-point is taken. The firmware is
 the real FlightController with the session's schedule, its gains put in force as its 1 Hz
 schedule task does."""
@@ -16,7 +17,7 @@ import pytest
 from rig_files import session_params
 
 from firmware.flight_controller import FlightController
-from firmware.parameters import read_parm, schedule_names
+from firmware.parameters import read_parm
 from tools.closed_loop import firmware_params
 
 SCENARIO = Path(__file__).parent / "data" / "quantised_steps.toml"
@@ -29,7 +30,6 @@ def fc(tmp_path_factory):
     values = {**read_parm(gains), **read_parm(rig)}
     bus = can.Bus(interface="virtual", channel=f"roll-sp-{next(_channels)}")
     f = FlightController(firmware_params(values, 100.0), bus, autostart=False)
-    f.values = values
     yield f
     bus.shutdown()
 
@@ -37,14 +37,6 @@ def fc(tmp_path_factory):
 def _at(fc, wind):
     fc.wind_f = wind
     fc.ctl.set_gains(*fc.schedule.at(wind))
-
-
-def test_schedule_file_has_no_roll_integral_at_4_and_6(fc):
-    for point, wind in ((0, 4.0), (1, 6.0)):
-        names = schedule_names(point)
-        assert fc.values[names["wind"][0]] == wind
-        assert [fc.values[n] for n in names["KI"] if n.endswith("_2")] == [0.0] * 3
-    assert any(fc.values[n] != 0.0 for n in schedule_names(2)["KI"] if n.endswith("_2"))
 
 
 @pytest.mark.parametrize("wind", [4.0, 5.0, 6.0])
@@ -66,3 +58,10 @@ def test_roll_accepted_where_controlled(fc):
     assert np.abs(fc.ctl.Ki[:, 2]).max() > 0
     assert fc.set_target(150.0, math.radians(5.0), math.radians(3.0)) is None
     assert fc.target[2] == pytest.approx(math.radians(3.0))
+
+
+def test_before_any_wind_the_lowest_point_is_named(fc):
+    # No anemometer frame yet: the gains in force are the 4 m/s point's, which has no roll.
+    assert fc.wind_f is None and not fc.roll_controlled()
+    why = fc.set_target(150.0, math.radians(5.0), math.radians(3.0))
+    assert why is not None and "at 4.0 m/s" in why

@@ -108,8 +108,10 @@ def build_schedule(
         if tuning is not False and "eps" not in kw and "p" not in kw:
             kw["eps"], kw["p"] = tuned_eps_p(float(w), tuple(outputs), tuning)
         d = design(tr, outputs=outputs, dt=dt, **kw)
-        if "roll" in outputs and len(outputs) > 1 and closed_loop_decay(d) < ROLL_MIN_DECAY:
-            d = _without_roll(tr, d, outputs, dt, kw)
+        if "roll" in outputs and len(outputs) > 1:
+            decay = closed_loop_decay(d)
+            if decay < ROLL_MIN_DECAY:
+                d = _without_roll(tr, decay, outputs, dt, kw)
         out.append(d)
         if progress:
             progress(i + 1, len(winds), w)
@@ -136,7 +138,7 @@ def closed_loop_decay(d: Design) -> float:
     return min(cont, disc)
 
 
-def _without_roll(tr, d3: Design, outputs, dt, kw) -> Design:
+def _without_roll(tr, decay_with_roll: float, outputs, dt, kw) -> Design:
     """The same point designed without the roll output (its eps and p entries dropped)."""
     keep = [j for j, o in enumerate(outputs) if o != "roll"]
     kw2 = dict(kw)
@@ -148,9 +150,9 @@ def _without_roll(tr, d3: Design, outputs, dt, kw) -> Design:
     log.warning(
         "%g m/s: roll left out of this schedule point (closed loop with roll decays at "
         "%.4f /s, below %g /s); altitude and pitch only",
-        d.wind_speed, closed_loop_decay(d3), ROLL_MIN_DECAY,
+        d.wind_speed, decay_with_roll, ROLL_MIN_DECAY,
     )  # fmt: skip
-    d.extra["roll_left_out"] = {"decay_with_roll": closed_loop_decay(d3)}
+    d.extra["roll_left_out"] = {"decay_with_roll": decay_with_roll}
     return d
 
 

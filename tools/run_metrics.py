@@ -16,6 +16,8 @@ from plant_sim.scenario import Scenario
 from .control_design import step_metrics
 from .json_out import json_ready
 
+# A tether below this true tension counts as slack in the long runs (soak, turbulence).
+SLACK_TENSION_N = 50.0
 # Recovery band after the disturbance: 2 % of the paper's steps (10 m, 5 deg).
 RECOVERY_BAND = {"altitude": 0.2, "pitch": math.radians(0.1)}
 

@@ -31,7 +31,7 @@ from plant_sim.scenario import load_scenario
 from .closed_loop import run_in_process
 from .faults import FAULT_TABLE, write_toml
 from .json_out import json_ready
-from .run_metrics import read_truth
+from .run_metrics import SLACK_TENSION_N, read_truth
 
 WIND_STEP_S = 120.0  # s between changes of the mean wind
 FAULT_EVERY_S = 300.0  # s: one fault per slot, at a random time inside it
@@ -255,7 +255,7 @@ def run_lockstep_soak(
             unexplained_failsafes=unexplained,
             active_at_end=[n for n in fs["active"] if not _tension_rule(n)],
             tension_failsafes=tension_events,
-            slack_time_fraction=float(np.mean(t_min < 50.0)),
+            slack_time_fraction=float(np.mean(t_min < SLACK_TENSION_N)),
             altitude_range_m=[float(-truth["z"].max()), float(-truth["z"].min())],
             events=len(fw["events"]),
             scheduler={k: fw["scheduler"][k] for k in ("ticks", "loop_overruns")},

@@ -26,11 +26,10 @@ from plant_sim.scenario import load_scenario
 
 from .closed_loop import run_in_process
 from .faults import write_toml
+from .gain_schedule import DEFAULT_WINDS
 from .json_out import json_ready
-from .run_metrics import read_truth
+from .run_metrics import SLACK_TENSION_N, read_truth
 
-DEFAULT_WINDS = (4.0, 6.0, 8.0, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5, 25.0)
-SLACK_N = 50.0  # N: the soak's slack threshold
 SETPOINT = (150.0, 5.0)  # m, deg
 
 
@@ -51,7 +50,7 @@ def tension_metrics(truth: dict, settle_s: float = 30.0) -> dict:
     alt = -truth["z"][keep]
     pitch = np.degrees(truth["theta"][keep])
     return {
-        "slack_pct": 100.0 * float(np.mean(t_min < SLACK_N)),
+        "slack_pct": 100.0 * float(np.mean(t_min < SLACK_TENSION_N)),
         "min_tension_p1_N": float(np.percentile(t_min, 1.0)),
         "min_tension_N": float(t_min.min()),
         "max_tension_N": float(tens.max()),
