@@ -12,7 +12,16 @@ measured twice:
   and needs no model of the plant, which the firmware does not have;
 * horizontal position: the same complementary filter of GNSS position and velocity;
   velocity: GNSS, rotated into body axes with the attitude;
-* tether lengths and winch speeds: the drive encoders, through the drum radius and gear;
+* tether lengths and winch speeds: the drive encoders, through the drum radius and gear,
+  and, for the lengths, the geometry: a taut line's unstretched length is the distance from
+  its winch to its attachment (GNSS position and attitude) shortened by its stretch (load
+  cell over ``TETH_EA``). An encoder counts drum turns, so a line that slips on its drum
+  (or a wrong calibration) is invisible to it; the geometry sees it. The encoder length
+  carries a per-line correction pulled toward the geometric length with time constant
+  ``EST_LEN_TC``: the encoder for the fast changes, the geometry for the level. The
+  correction only lengthens a slack line, to at least the distance it spans (a slack line's
+  length is bounded, not known), and is held while its load cell is silent or any input of
+  the geometry is a fallback;
 * body velocities and rates pass a first-order low-pass of time constant ``EST_RATE_TC``.
 
 Missing or late frames: every input keeps its last value and age; an input older than
@@ -79,6 +88,10 @@ class Estimator:
         self.gnss_fallback = False
         self._alt_fallback = False
         self._fallback_ratio = None  # (h, mean tether length) at the altimeter's loss
+        self.tension = np.zeros(3)  # load cells, N
+        self.tension_t_us = [None, None, None]
+        self.len_correction = np.zeros(3)  # m, geometric minus encoder length, filtered
+        self._geometry = self._read_geometry(params)
 
     # ----------------------------------------------------------------- frame inputs
     def _accept(self, source: str, t_us: int, *values) -> bool:
@@ -113,6 +126,55 @@ class Estimator:
         if self._accept(f"enc{winch + 1}", t_us, pos_rev, vel_rps):
             self.enc_pos[winch] = pos_rev
             self.enc_vel[winch] = vel_rps
+
+    def on_tension(self, t_us, line: int, tension):
+        if _finite(tension):
+            self.tension[line] = tension
+            self.tension_t_us[line] = t_us
+        else:
+            self.rejected += 1
+
+    @staticmethod
+    def _read_geometry(p):
+        """(attachments (3, 3) body, winches (3, 3) NED, EA), or None without an EA."""
+        try:
+            ea = float(p["TETH_EA"])
+            attach = np.array(
+                [[p[f"TETH_ATT{i}_{a}"] for a in "XYZ"] for i in (1, 2, 3)], dtype=float
+            )
+            winch = np.array(
+                [[p[f"WNCH_POS{i}_{a}"] for a in "NED"] for i in (1, 2, 3)], dtype=float
+            )
+        except KeyError:
+            return None
+        return (attach, winch, ea) if ea > 0.0 else None
+
+    def _correct_lengths(self, t_us: int, dt: float, rot: np.ndarray, lu_enc) -> None:
+        """Pull each taut line's correction toward its geometric length (module docstring)."""
+        tc = self.p["EST_LEN_TC"]
+        if self._geometry is None or tc <= 0.0 or self.h is None or self.pos_f is None:
+            return
+        if self.att_fallback or self.alt_fallback or self.gnss_fallback:
+            return
+        stale = self.p["EST_STALE_MS"] * 1e-3
+        if max(self.age_s(s, t_us) for s in ("imu_att", "alt", "gnss_pos")) > stale:
+            return
+        attach, winch, ea = self._geometry
+        pos = np.array([self.pos_f[0], self.pos_f[1], -self.h])
+        gain = min(1.0, dt / tc)
+        for i in range(3):
+            seen = self.tension_t_us[i]
+            if seen is None or (t_us - seen) * 1e-6 > stale:
+                continue
+            ten = self.tension[i]
+            ell = float(np.linalg.norm(pos + rot @ attach[i] - winch[i]))
+            lu = lu_enc[i] + self.len_correction[i]
+            if ten >= self.p["FS_TENS_MIN"]:
+                lu_geo = ell * ea / (ea + ten)  # T = EA (l - l_u) / l_u
+            else:
+                # A slack line is at least as long as the distance it spans: a bound only.
+                lu_geo = max(lu, ell)
+            self.len_correction[i] += gain * (lu_geo - lu)
 
     # ----------------------------------------------------------------- fallbacks
     @property
@@ -250,8 +312,10 @@ class Estimator:
         if self.h is not None and self.pos_f is not None:
             x[9], x[10], x[11] = self.pos_f[0], self.pos_f[1], -self.h
         metres_per_rev = 2.0 * math.pi * self.p["WNCH_DRUM_R"] / self.p["WNCH_GEAR"]
+        lu_enc = [self.p[f"WNCH_LEN0_{i + 1}"] + self.enc_pos[i] * metres_per_rev for i in range(3)]
+        self._correct_lengths(t_us, dt, rot, lu_enc)
         for i in range(3):
-            x[12 + i] = self.p[f"WNCH_LEN0_{i + 1}"] + self.enc_pos[i] * metres_per_rev
+            x[12 + i] = lu_enc[i] + self.len_correction[i]
             x[15 + i] = self.enc_vel[i] * metres_per_rev
         return x.copy()
 

@@ -345,6 +345,7 @@ class FlightController:
             v = sig["Tension"]
             if math.isfinite(v):
                 self.tensions[int(name[8]) - 1] = v
+                e.on_tension(t, int(name[8]) - 1, v)
 
     def _plausible(self, name: str, sig: dict, data: bytes, t_us: int) -> bool:
         """A sensor frame is used only if every value is inside its DBC range and the frame

@@ -42,6 +42,25 @@ class ParamDef:
             raise ValueError(f"parameter {self.name}: default outside its range")
 
 
+def _geometry_definitions() -> list[ParamDef]:
+    """Where each tether starts and ends: its attachment on the shroud (body axes, from the
+    CG) and its winch (NED, from the origin of the GNSS position), from the vehicle file."""
+    out = []
+    lines = ("fore", "aft-starboard", "aft-port")
+    for i, line in enumerate(lines, start=1):
+        for axis, what in zip("XYZ", ("forward", "right", "down"), strict=True):
+            out.append(
+                ParamDef(f"TETH_ATT{i}_{axis}", 0.0, -100.0, 100.0, "m",
+                         f"{line} attachment, {what} of the CG")
+            )  # fmt: skip
+        for axis, what in zip("NED", ("north", "east", "down"), strict=True):
+            out.append(
+                ParamDef(f"WNCH_POS{i}_{axis}", 0.0, -1000.0, 1000.0, "m",
+                         f"{line} winch position, {what}")
+            )  # fmt: skip
+    return out
+
+
 def _base_definitions() -> list[ParamDef]:
     d = ParamDef
     return [
@@ -68,6 +87,9 @@ def _base_definitions() -> list[ParamDef]:
         d("EST_ALT_TC", 1.0, 0.01, 100.0, "s", "altitude complementary-filter time constant"),
         d("EST_RATE_TC", 0.05, 0.0, 2.0, "s", "low-pass of rates and velocities (0: off)"),
         d("EST_STALE_MS", 50, 10, 5000, "ms", "sensor frame age counted as missing", integer=True),
+        d("EST_LEN_TC", 0.3, 0.0, 100.0, "s", "line length from geometry: time constant (0 off)"),
+        d("TETH_EA", 0.0, 0.0, 1e9, "N", "tether axial stiffness E A (0: geometry unknown)"),
+        *_geometry_definitions(),
         d("FS_SENS_TMO", 0.5, 0.05, 10.0, "s", "sensor silence before the sensor failsafe"),
         d("FS_DRV_TMO", 0.5, 0.05, 10.0, "s", "drive heartbeat silence before failsafe"),
         d("FS_GCS_TMO", 5.0, 0.5, 120.0, "s", "ground link silence before the GCS failsafe"),

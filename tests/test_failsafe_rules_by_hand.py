@@ -30,7 +30,12 @@ class Feeder:
     def __init__(self, tmp_path_factory, **overrides):
         gains, rig = session_params(tmp_path_factory, ROOT_SCENARIO)
         # (the scenario is noise-free, so its rig file turns the freeze check off: on here)
-        values = {**read_parm(gains), **read_parm(rig), "FS_FRZ_TMO": 1.0, **overrides}
+        # (and its frames are a vehicle hanging still, not one whose position, attitude and
+        # encoders agree with the tether geometry: the geometric length correction is off)
+        values = {
+            **read_parm(gains), **read_parm(rig), "FS_FRZ_TMO": 1.0, "EST_LEN_TC": 0.0,
+            **overrides,
+        }  # fmt: skip
         ch = f"fs-by-hand-{next(_channels)}"
         self.bus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
         self.drive_bus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)

@@ -699,7 +699,7 @@ def run_one(
         scenario = parse_scenario(sc_data, str(run_dir / "scenario.json"))
         vehicle = load_vehicle(vpath)
         tr = trim_for_scenario(vehicle, scenario)
-        rig = rig_params(vehicle, tr.state[12:15], sensor_noise=scenario.sensor_noise)
+        rig = rig_params(vehicle, tr, sensor_noise=scenario.sensor_noise)
         params = {**gains, **rig}
         r = run_in_process(scenario, params, run_dir)
         if keep_dir is not None:
@@ -730,7 +730,7 @@ def warm_up(gains: dict[str, float]) -> float:
     sc = parse_scenario({"run": {"duration": 0.1}, "sensors": {"noise": False}})
     v = load_vehicle()
     tr = trim(v, 8.0, sc.altitude, sc.pitch)
-    run_in_process(sc, {**gains, **rig_params(v, tr.state[12:15])}, None)
+    run_in_process(sc, {**gains, **rig_params(v, tr)}, None)
     return time.perf_counter() - t0
 
 

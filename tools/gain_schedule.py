@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from firmware.parameters import MAX_SCHEDULE_POINTS, N_OUT, format_value, schedule_names
-from plant_sim.trim import trim
-from plant_sim.vehicle import Vehicle
+from plant_sim.trim import Trim, trim
+from plant_sim.vehicle import P_WINCH_NED, Vehicle
 
 from .control_design import Design, design
 
@@ -175,11 +175,14 @@ def schedule_params(designs: list[Design]) -> dict[str, float]:
     return {k: float(v) for k, v in params.items()}
 
 
-def rig_params(vehicle: Vehicle, lu_zero, sensor_noise: bool = True) -> dict[str, float]:
-    """The rig's calibration: drum, gear and limits from the vehicle file, and the line
-    length at each encoder's zero (the plant's drives start their encoders at zero).
-    Noise-free (simulated) sensors stand still in steady flight, which no real sensor
-    does: without noise the firmware's freeze check is off (``FS_FRZ_TMO`` 0)."""
+def rig_params(vehicle: Vehicle, tr: Trim, sensor_noise: bool = True) -> dict[str, float]:
+    """The rig's calibration: drum, gear and limits from the vehicle file, the line length
+    at each encoder's zero (the plant's drives start their encoders at zero: the lengths of
+    the trim ``tr`` the run starts at), and the tether geometry (attachments, the winches
+    turned to the base heading of ``tr``'s wind, E A) from which the estimator checks the
+    encoders' lengths. Noise-free (simulated) sensors stand still in steady flight, which
+    no real sensor does: without noise the firmware's freeze check is off (``FS_FRZ_TMO``
+    0)."""
     w = vehicle.data["winch"]
     out = {
         "WNCH_DRUM_R": w["drum_radius"],
@@ -188,9 +191,16 @@ def rig_params(vehicle: Vehicle, lu_zero, sensor_noise: bool = True) -> dict[str
         "WNCH_ACC_MAX": w["accel_limit"],
         "WNCH_TAU": w["time_constant"],
         "FS_TENS_MAX": min(100000.0, 0.8 * vehicle.data["tethers"]["working_load"]),
+        "TETH_EA": vehicle.tether_ea,
     }
+    attach = vehicle.attach_points
+    winch_ned = tr.params[P_WINCH_NED : P_WINCH_NED + 9].reshape(3, 3)
     for i in range(3):
-        out[f"WNCH_LEN0_{i + 1}"] = float(lu_zero[i])
+        out[f"WNCH_LEN0_{i + 1}"] = float(tr.state[12 + i])
+        for j, axis in enumerate("XYZ"):
+            out[f"TETH_ATT{i + 1}_{axis}"] = float(attach[i, j])
+        for j, axis in enumerate("NED"):
+            out[f"WNCH_POS{i + 1}_{axis}"] = float(winch_ned[i, j])
     if not sensor_noise:
         out["FS_FRZ_TMO"] = 0.0
     return out

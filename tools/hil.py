@@ -54,7 +54,7 @@ def prepare_params(scenario: Scenario, out_dir: Path, gains: str | None) -> tupl
     else:
         gains_path = Path(gains)
     tr = trim_for_scenario(vehicle, scenario)
-    rig = rig_params(vehicle, tr.state[12:15], sensor_noise=scenario.sensor_noise)
+    rig = rig_params(vehicle, tr, sensor_noise=scenario.sensor_noise)
     rig_path = out_dir / "rig.parm"
     write_parm(rig_path, rig, "rig calibration")
     return gains_path, rig_path
