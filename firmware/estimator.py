@@ -18,7 +18,8 @@ measured twice:
   cell over ``TETH_EA``). An encoder counts drum turns, so a line that slips on its drum
   (or a wrong calibration) is invisible to it; the geometry sees it. The encoder length
   carries a per-line correction pulled toward the geometric length with time constant
-  ``EST_LEN_TC``: the encoder for the fast changes, the geometry for the level. The
+  ``EST_LEN_TC``, for the part of the difference beyond ``EST_LEN_DB`` (the geometry's own
+  error): the encoder for the fast changes and the fine level, the geometry for slips. The
   correction only lengthens a slack line, to at least the distance it spans (a slack line's
   length is bounded, not known), and is held while its load cell is silent or any input of
   the geometry is a fallback;
@@ -162,6 +163,7 @@ class Estimator:
         attach, winch, ea = self._geometry
         pos = np.array([self.pos_f[0], self.pos_f[1], -self.h])
         gain = min(1.0, dt / tc)
+        deadband = self.p["EST_LEN_DB"]
         for i in range(3):
             seen = self.tension_t_us[i]
             if seen is None or (t_us - seen) * 1e-6 > stale:
@@ -174,7 +176,13 @@ class Estimator:
             else:
                 # A slack line is at least as long as the distance it spans: a bound only.
                 lu_geo = max(lu, ell)
-            self.len_correction[i] += gain * (lu_geo - lu)
+            # Only a disagreement beyond the geometry's own error (GNSS and attitude
+            # resolution, the tether damping in the load cell) is corrected: a slip is
+            # metres, and centimetre corrections would feed the quantisation of the
+            # position into the winches.
+            miss = lu_geo - lu
+            miss -= math.copysign(min(abs(miss), deadband), miss)
+            self.len_correction[i] += gain * miss
 
     # ----------------------------------------------------------------- fallbacks
     @property

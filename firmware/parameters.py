@@ -88,6 +88,7 @@ def _base_definitions() -> list[ParamDef]:
         d("EST_RATE_TC", 0.05, 0.0, 2.0, "s", "low-pass of rates and velocities (0: off)"),
         d("EST_STALE_MS", 50, 10, 5000, "ms", "sensor frame age counted as missing", integer=True),
         d("EST_LEN_TC", 0.3, 0.0, 100.0, "s", "line length from geometry: time constant (0 off)"),
+        d("EST_LEN_DB", 0.1, 0.0, 10.0, "m", "line length from geometry: deadband"),
         d("TETH_EA", 0.0, 0.0, 1e9, "N", "tether axial stiffness E A (0: geometry unknown)"),
         *_geometry_definitions(),
         d("FS_SENS_TMO", 0.5, 0.05, 10.0, "s", "sensor silence before the sensor failsafe"),

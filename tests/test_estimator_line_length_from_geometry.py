@@ -1,6 +1,7 @@
 """The estimator's tether lengths: the encoder's length corrected toward the geometric one
 (distance from winch to attachment, less the stretch T / EA), checked against lengths worked
-out by hand; a slack line only lengthened, to the distance it spans; the correction held
+out by hand; only beyond the deadband EST_LEN_DB; a slack line only lengthened, to the
+distance it spans; the correction held
 while an input of the geometry is a fallback or a load cell is silent; no geometry, no
 correction. And, flown: a line slipping 2.4 m on its drum at 17.5 m/s (invisible to the
 encoder) no longer pitches the shroud past its stall."""
@@ -22,6 +23,7 @@ EA = 1.0e6  # N: a round stiffness, so the stretch is easy to work out by hand
 def _params(**over) -> ParamStore:
     p = ParamStore()
     geometry = {"TETH_EA": EA, "WNCH_LEN0_1": 100.0, "WNCH_LEN0_2": 100.0, "WNCH_LEN0_3": 100.0}
+    geometry["EST_LEN_DB"] = 0.0  # (the deadband has its own test)
     # Winch 1 under the origin; winches 2 and 3 at (-30, +-40, 0); attachments: the fore
     # one 4 m ahead and 1.5 m below the CG, the aft ones at the CG (so their geometry is
     # the plain distance from the GNSS position).
@@ -117,3 +119,17 @@ def test_correction_held_while_a_load_cell_is_silent_and_off_without_geometry():
         plain = Estimator(_params(**over))
         x, _ = _fly(plain, 2.0)
         np.testing.assert_array_equal(x[12:15], [100.0, 100.0, 100.0])
+
+
+def test_only_the_difference_beyond_the_deadband_is_corrected():
+    est = Estimator(_params(EST_LEN_DB=0.1))
+    stretch = 1.0 + 1000.0 / EA
+    # Aft lines: 130 m / stretch by geometry against 100 m by the encoders: corrected to the
+    # near edge of the band, 0.1 m short of the geometric length.
+    x, t = _fly(est, 5.0)
+    assert x[13] == pytest.approx(130.0 / stretch - 0.1, abs=1e-5)
+    # The shroud 5 cm lower: the aft distances shorten by 0.05 * 120 / 130 = 4.6 cm, which
+    # leaves them inside the band (0.1 - 0.046 m short of the estimate): nothing changes.
+    held = est.len_correction.copy()
+    _fly(est, 2.0, alt=119.95, t0_us=t)
+    np.testing.assert_array_equal(est.len_correction[1:], held[1:])
