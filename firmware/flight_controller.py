@@ -166,6 +166,9 @@ class FlightController:
                     "cmd2",
                     "cmd3",
                     "wind_f",
+                    "est_lu1",
+                    "est_lu2",
+                    "est_lu3",
                 ]
             )
             rate = self.rate if log_rate is None else min(self.rate, log_rate)
@@ -527,6 +530,7 @@ class FlightController:
                 f"{ph:.6f}",
                 *(f"{c:.5f}" for c in self.commands),
                 f"{self.wind_f or 0.0:.3f}",
+                *(f"{v:.4f}" for v in self.x_est[12:15]),
             ]
         )
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import socket
 import time
 from dataclasses import dataclass, field
@@ -143,9 +144,12 @@ FAULT_TABLE: tuple[FaultCase, ...] = (
 )  # fmt: skip
 
 
-def case_scenario(case: FaultCase) -> dict:
-    """The scenario of a case, as the dictionary of its TOML file."""
+def case_scenario(case: FaultCase, wind: float | None = None) -> dict:
+    """The scenario of a case, as the dictionary of its TOML file (at mean wind ``wind``
+    m/s instead of the table's 8 m/s, if given)."""
     sc = json.loads(json.dumps(BASE))
+    if wind is not None:
+        sc["wind"]["mean_speed"] = float(wind)
     sc["run"]["duration"] = FAULT_START + case.duration + RECOVERY_MARGIN
     sc["faults"] = [{**case.fault, "start": FAULT_START, "duration": case.duration}]
     if case.setpoints:
@@ -220,13 +224,15 @@ class _Gcs:
         self.sock.close()
 
 
-def run_case(case: FaultCase, params: dict[str, float], out_dir: Path) -> dict:
+def run_case(
+    case: FaultCase, params: dict[str, float], out_dir: Path, wind: float | None = None
+) -> dict:
     """Fly one case; returns its row of the table."""
     from tools.hil import _read_params, prepare_params
 
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "scenario.toml"
-    write_toml(path, case_scenario(case))
+    write_toml(path, case_scenario(case, wind))
     sc = load_scenario(path)
     gains_path = out_dir / "gains.parm"
     if not gains_path.exists():
@@ -381,7 +387,9 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-def run_table(out_dir: Path, gains: str | None = None, only=None, progress=print) -> list[dict]:
+def run_table(
+    out_dir: Path, gains: str | None = None, only=None, progress=print, wind: float | None = None
+) -> list[dict]:
     from firmware.parameters import read_parm
     from tools.hil import prepare_params
 
@@ -395,14 +403,14 @@ def run_table(out_dir: Path, gains: str | None = None, only=None, progress=print
     if gains is None:
         base = out_dir / "_base"
         base.mkdir(exist_ok=True)
-        write_toml(base / "scenario.toml", case_scenario(cases[0]))
+        write_toml(base / "scenario.toml", case_scenario(cases[0], wind))
         gains_path, _ = prepare_params(load_scenario(base / "scenario.toml"), base, None)
     else:
         gains_path = Path(gains)
     params = read_parm(gains_path)
     rows = []
     for i, case in enumerate(cases):
-        row = run_case(case, params, out_dir / case.name)
+        row = run_case(case, params, out_dir / case.name, wind)
         rows.append(row)
         progress(
             f"  [{i + 1}/{len(cases)}] {case.name}: {'PASS' if row['pass'] else 'FAIL'} "
@@ -417,7 +425,8 @@ def run_table(out_dir: Path, gains: str | None = None, only=None, progress=print
     md = [
         "# Failsafe table, rehearsed",
         "",
-        f"Each case: hold at 150 m, 8 m/s; the fault from t = {FAULT_START:g} s for its "
+        f"Each case: hold at 150 m, {BASE['wind']['mean_speed'] if wind is None else wind:g} "
+        f"m/s; the fault from t = {FAULT_START:g} s for its "
         "duration (scenario in `<case>/scenario.toml`, plot in `<case>/<case>.png`).",
         "",
         format_table(rows),
@@ -428,8 +437,22 @@ def run_table(out_dir: Path, gains: str | None = None, only=None, progress=print
     return rows
 
 
+def _envelope_wind(text: str) -> float:
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not 4.0 <= v <= 25.0:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected a mean wind speed in m/s inside the 4-25 m/s envelope"
+        )
+    return v
+
+
 def _handler(args) -> int:
-    rows = run_table(Path(args.out), args.gains, args.only)
+    rows = run_table(Path(args.out), args.gains, args.only, wind=args.wind)
     print(format_table(rows))
     print(
         f"\n{sum(r['pass'] for r in rows)}/{len(rows)} cases pass; report in {args.out}/faults.md"
@@ -446,5 +469,12 @@ def add_parser(subparsers):
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--gains", default=None, help="gain schedule .parm (default: designed)")
     p.add_argument("--only", nargs="+", default=None, metavar="CASE", help="run these cases")
+    p.add_argument(
+        "--wind",
+        type=_envelope_wind,
+        default=None,
+        metavar="M/S",
+        help="fly the table at this mean wind (4-25 m/s; default 8, the table's stated times)",
+    )
     p.set_defaults(func=_handler)
     return p
