@@ -39,6 +39,7 @@ BASE = {
     "wind": {"mean_speed": 8.0, "reference_height": 150.0, "turbulence_scale": 0.5},
     "sensors": {"noise": True},
 }
+BASE_WIND = BASE["wind"]["mean_speed"]
 SLACK_N = 50.0  # FS_TENS_MIN's default: the table's "no slack"
 
 
@@ -224,6 +225,18 @@ class _Gcs:
         self.sock.close()
 
 
+def _trim_tension(sc, wind: float | None = None) -> float:
+    """The largest tether tension (N) of the trim a scenario starts at (at ``wind``)."""
+    from dataclasses import replace
+
+    from plant_sim.trim import trim_for_scenario
+    from plant_sim.vehicle import load_vehicle
+
+    if wind is not None:
+        sc = replace(sc, wind=replace(sc.wind, mean_speed=wind))
+    return float(np.max(trim_for_scenario(load_vehicle(sc.vehicle_file), sc).tension))
+
+
 def run_case(
     case: FaultCase, params: dict[str, float], out_dir: Path, wind: float | None = None
 ) -> dict:
@@ -241,6 +254,12 @@ def run_case(
         write_parm(gains_path, params, "gain schedule")
     _, rig = prepare_params(sc, out_dir, str(gains_path))
     values = {**_read_params(gains_path, rig), **case.extra}
+    if wind is not None and "FS_TENS_MAX" in case.extra:
+        # A lowered working limit is stated against the table's 8 m/s trim: at another
+        # wind it is the same multiple of that wind's trim tension.
+        values["FS_TENS_MAX"] = round(
+            case.extra["FS_TENS_MAX"] * _trim_tension(sc) / _trim_tension(sc, BASE_WIND), -1
+        )
     gcs = _Gcs() if case.mavlink else None
     t0 = time.perf_counter()
     try:
