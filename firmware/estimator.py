@@ -22,7 +22,9 @@ measured twice:
   error): the encoder for the fast changes and the fine level, the geometry for slips. The
   correction only lengthens a slack line, to at least the distance it spans (a slack line's
   length is bounded, not known), and is held while its load cell is silent or any input of
-  the geometry is a fallback;
+  the geometry is a fallback. A correction that jumps (by more than ``FS_SLIP_M`` from its
+  own slow reference, time constant ``FS_SLIP_TC``) is a line that slipped on its drum: the
+  failsafe rule "tether N slip" tells the operator;
 * body velocities and rates pass a first-order low-pass of time constant ``EST_RATE_TC``.
 
 Missing or late frames: every input keeps its last value and age; an input older than
@@ -92,6 +94,7 @@ class Estimator:
         self.tension = np.zeros(3)  # load cells, N
         self.tension_t_us = [None, None, None]
         self.len_correction = np.zeros(3)  # m, geometric minus encoder length, filtered
+        self.len_correction_ref = np.zeros(3)  # m, the correction, slowly (FS_SLIP_TC)
         self._geometry = self._read_geometry(params)
 
     # ----------------------------------------------------------------- frame inputs
@@ -322,6 +325,9 @@ class Estimator:
         metres_per_rev = 2.0 * math.pi * self.p["WNCH_DRUM_R"] / self.p["WNCH_GEAR"]
         lu_enc = [self.p[f"WNCH_LEN0_{i + 1}"] + self.enc_pos[i] * metres_per_rev for i in range(3)]
         self._correct_lengths(t_us, dt, rot, lu_enc)
+        # Slip monitor (failsafe): a correction that moves faster than FS_SLIP_TC follows.
+        k = min(1.0, dt / self.p["FS_SLIP_TC"])
+        self.len_correction_ref += k * (self.len_correction - self.len_correction_ref)
         for i in range(3):
             x[12 + i] = lu_enc[i] + self.len_correction[i]
             x[15 + i] = self.enc_vel[i] * metres_per_rev

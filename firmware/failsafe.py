@@ -151,6 +151,7 @@ class FailsafeManager:
                 R(f"tether {i + 1} slack", "relieve", "FS_TENS_S", self._slack(i), winch=i),
                 R(f"tether {i + 1} overload", "relieve", "FS_TENS_S", self._overload(i), winch=i),
                 R(f"load cell {i + 1} lost", "hold", 0.0, self._lc_lost(i), winch=i),
+                R(f"tether {i + 1} slip", "warn", 0.0, self._slip(i), winch=i),
             ]
         rules += [
             R("wind beyond envelope", "descend", 0.0, self._wind_high, consequence_of_bus=False),
@@ -247,6 +248,17 @@ class FailsafeManager:
             t = self._tension(i, now_us)
             hi = self.fc.p["FS_TENS_MAX"]
             return f"tension {t:.0f} N > {hi:g} N" if t is not None and t > hi else None
+
+        return cond
+
+    def _slip(self, i):
+        def cond(now_us):
+            est = self.fc.est
+            jump = float(est.len_correction[i] - est.len_correction_ref[i])
+            if abs(jump) > self.fc.p["FS_SLIP_M"]:
+                way = "paid out" if jump > 0 else "drawn in"
+                return f"line {abs(jump):.2f} m {way} beyond its encoder (slipped on the drum)"
+            return None
 
         return cond
 

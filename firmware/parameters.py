@@ -114,6 +114,8 @@ def _base_definitions() -> list[ParamDef]:
         d("FS_DRV_TRK", 0.3, 0.01, 10.0, "m", "winch tracking error (commanded - measured)"),
         d("FS_TENS_S", 0.3, 0.0, 10.0, "s", "tension out of band this long: failsafe"),
         d("FS_TENS_SPD", 0.2, 0.01, 2.0, "m/s", "line speed of the tension relief action"),
+        d("FS_SLIP_M", 0.5, 0.05, 100.0, "m", "line length off its encoder: tether slip"),
+        d("FS_SLIP_TC", 3.0, 0.1, 600.0, "s", "time constant of the slip monitor's reference"),
         d("FS_FRZ_TMO", 1.0, 0.0, 60.0, "s", "sensor frame unchanged this long: frozen (0 off)"),
         d("FS_ALT_INNOV", 1.0, 0.05, 100.0, "m", "altimeter innovation limit"),
         d("FS_ATT_INNOV", 2.0, 0.1, 45.0, "deg", "attitude innovation limit"),

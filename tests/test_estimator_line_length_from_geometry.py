@@ -133,3 +133,26 @@ def test_only_the_difference_beyond_the_deadband_is_corrected():
     held = est.len_correction.copy()
     _fly(est, 2.0, alt=119.95, t0_us=t)
     np.testing.assert_array_equal(est.len_correction[1:], held[1:])
+
+
+def test_slip_monitor_reference_lags_the_correction_by_hand():
+    # The aft lines' geometric length jumps by 2.4 m (the shroud 2.4 * 130 / 120 m higher
+    # would do it; here the encoders step back by 2.4 m while the shroud stays): the
+    # correction c follows with tc = 0.3 s, its reference r with FS_SLIP_TC = 3 s. For
+    # c = A (1 - e^(-t/a)) and r' = (c - r) / b, c - r = A b / (b - a) (e^(-t/b) - e^(-t/a)).
+    est = Estimator(_params())
+    metres_per_rev = 2.0 * math.pi * 0.15 / 10.0
+    _, t = _fly(est, 40.0)  # settled: the reference within e^-13 of the 30 m correction
+    c0 = est.len_correction[1]
+    assert est.len_correction_ref[1] == pytest.approx(c0, abs=1e-3)
+    rev = -2.4 / metres_per_rev
+    a, b, big_a = 0.3, 3.0, 2.4
+    elapsed = 0.0
+    for at in (1.0, 5.0, 10.0):
+        _, t = _fly(est, at - elapsed, enc_rev=(rev, rev, rev), t0_us=t)
+        elapsed = at
+        jump = est.len_correction[1] - est.len_correction_ref[1]
+        hand = big_a * b / (b - a) * (math.exp(-at / b) - math.exp(-at / a))
+        assert jump == pytest.approx(hand, rel=0.02, abs=2e-3), at
+    # A 2.4 m slip is a jump of 1.8 m after 1 s (over FS_SLIP_M 0.5 m: the slip rule
+    # fires), 0.5 m after 5 s (the rule clears there) and 0.1 m after 10 s.

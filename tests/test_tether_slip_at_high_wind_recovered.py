@@ -4,11 +4,13 @@ alone (EST_LEN_TC 0) the shroud pitches to 32 deg within the 17 s of this run, p
 14 deg stall (flown on for a minute, it rolled to 87 deg and reached the ground); with the
 estimator's geometric correction it must stay near its set-point, below 20 deg of pitch
 and 15 deg of roll, and recover. Checked from the plant's own truth.csv,
-and the correction seen in the firmware's estimate. Also: ``--wind`` outside the envelope
+and the correction seen in the firmware's estimate; the line stays taut, so the slip rule,
+not the slack rule, tells the operator. Also: ``--wind`` outside the envelope
 is refused in one line."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -34,7 +36,6 @@ def test_slip_at_17_5_mps_recovered_below_the_stall(tmp_path_factory, tmp_path):
     out = tmp_path / "faults"
     r = _lta("faults", "--out", str(out), "--only", "tether_slack", "--wind", "17.5",
              "--gains", str(gains))  # fmt: skip
-    assert r.returncode in (0, 1), r.stderr  # the table's verdict is checked below
     case = out / "tether_slack"
     assert "mean_speed = 17.5" in (case / "scenario.toml").read_text()
     truth = read_truth(case / "truth.csv")
@@ -58,8 +59,13 @@ def test_slip_at_17_5_mps_recovered_below_the_stall(tmp_path_factory, tmp_path):
     fw = read_truth(case / "firmware_log.csv")
     est = np.interp(27.0, fw["t_s"], fw["est_lu1"])
     assert abs(est - np.interp(27.0, t, lu)) < 0.3, (est, np.interp(27.0, t, lu))
-    # Nothing left active at the end: whatever fired recovered.
-    assert "still active" not in (out / "faults.md").read_text()
+    # The line stayed taut (no slack rule), so the slip rule told the operator: within the
+    # row's stated 2 s, recovered, the row passing; and nothing was left active at the end.
+    (row,) = json.loads((out / "faults.json").read_text())
+    assert row["fired"] == "tether 1 slip" and row["action"] == "warn", row
+    assert row["detected_after_s"] <= 2.0 and row["recovered_after_s"] is not None, row
+    assert row["all_cleared"] and row["pass"], row
+    assert r.returncode == 0, r.stdout
 
 
 def test_wind_outside_the_envelope_refused():

@@ -64,6 +64,9 @@ class FaultCase:
     mavlink: bool = False  # needs a ground station heartbeat on the link
     note: str = ""
     extra: dict = field(default_factory=dict)
+    #: rules that also detect the fault, where the expected one need not fire: a slip at
+    #: high wind pays a taut line out without slackening it, and only the slip rule sees it
+    also: tuple[str, ...] = ()
 
 
 def _c(name, kind, expect, within, action, **kw):
@@ -113,7 +116,7 @@ FAULT_TABLE: tuple[FaultCase, ...] = (
     _c("drive_runaway", "drive_runaway", ["winch 3 tracking"], 2.5, "lock", target="winch3",
        params={"offset": 0.3}),
     _c("tether_slack", "tether_slack", ["tether 1 slack"], 2.0, "relieve", target="winch1",
-       params={"speed": 1.2}, duration=2.0, tether_fault=True,
+       params={"speed": 1.2}, duration=2.0, tether_fault=True, also=("tether 1 slip",),
        note="the line slips off its drum at 1.2 m/s, faster than the winch can reel in "
        "(slower slips the closed loop takes up unnoticed)"),
     _c("tension_limit", "wind_gust", ["tether 1 overload"], 5.0, "relieve",
@@ -288,7 +291,7 @@ def evaluate(case: FaultCase, result: dict, out_dir: Path, params: dict, wall: f
                 fired.append((name, det, rec))
     fired.sort(key=lambda f: f[1])
     before = [n for n, h in fs["history"].items() for d, _, _ in h if d < FAULT_START]
-    first = next((f for f in fired if f[0] in case.expect), None)
+    first = next((f for f in fired if f[0] in case.expect + case.also), None)
     truth = read_truth(out_dir / "truth.csv")
     t = truth["t_s"]
     tens = np.stack([truth[k] for k in truth if k.startswith("tension_")], axis=1)
@@ -300,6 +303,10 @@ def evaluate(case: FaultCase, result: dict, out_dir: Path, params: dict, wall: f
     recovered = [f[2] for f in fired]
     all_cleared = not fs["active"]
     last_clear = max((r for r in recovered if r is not None), default=None)
+    if first is not None:
+        action = _action_of(first[0])  # the rule that fired decides
+    else:
+        action = "-" if case.expect else case.action
     row = {
         "case": case.name,
         "fault": case.fault["kind"]
@@ -308,7 +315,7 @@ def evaluate(case: FaultCase, result: dict, out_dir: Path, params: dict, wall: f
         "within_s": case.within_s,
         "fired": ", ".join(sorted({f[0] for f in fired})) or "none",
         "detected_after_s": None if first is None else round(first[1] - FAULT_START, 3),
-        "action": case.action if first is not None or not case.expect else "-",
+        "action": action,
         "worst_tension_N": float(tens[win].max()),
         "min_tension_N": float(tens[win].min()),
         "altitude_excursion_m": float(np.max(np.abs(alt[win] - sp_alt[win]))),

@@ -168,12 +168,12 @@ def check_faults(faults: list[dict], history: dict, duration: float) -> list[dic
         t0, t1 = f["start"], f["start"] + f["duration"]
         t_next = faults[i + 1]["start"] if i + 1 < len(faults) else duration
         mine = [x for x in firings if t0 <= x[0] < t_next]
-        hit = next((x for x in mine if x[2] in case.expect), None)
+        hit = next((x for x in mine if x[2] in case.expect + case.also), None)
         row = {
             "case": case.name,
             "start": t0,
             "end": t1,
-            "expected": list(case.expect),
+            "expected": list(case.expect + case.also),
             "fired": sorted({x[2] for x in mine}),
             "detected_after_s": None if hit is None else round(hit[0] - t0, 3),
             "recovered_after_s": None if hit is None or hit[1] is None else round(hit[1] - t1, 3),
