@@ -93,7 +93,8 @@ DEFAULT_P = {"altitude": 0.15, "pitch": 0.1, "roll": 0.0}
 
 # Bryson's rule: largest acceptable deviation per state group (SI units).
 BRYSON_MAX = {
-    "velocity": 0.5,  # m/s, u v w
+    "velocity": 0.5,  # m/s, v w
+    "surge_velocity": 0.5,  # m/s, u (the gain schedule weights it more at high wind)
     "rate": math.radians(5.0),  # rad/s, p q r
     "angle": math.radians(2.0),  # rad, phi theta psi
     "position_xy": 10.0,  # m, x y (set by the force balance, not by the tethers)
@@ -103,7 +104,7 @@ BRYSON_MAX = {
     "input": 1.0,  # m/s, winch command (the speed limit)
 }
 _GROUP_OF_STATE = {
-    "u": "velocity", "v": "velocity", "w": "velocity",
+    "u": "surge_velocity", "v": "velocity", "w": "velocity",
     "p": "rate", "q": "rate", "r": "rate",
     "phi": "angle", "theta": "angle", "psi": "angle",
     "x": "position_xy", "y": "position_xy", "z": "position_z",
@@ -134,7 +135,7 @@ def bryson_weights(lin: LinearModel, maxima: dict | None = None) -> tuple[np.nda
     lin : LinearModel
         Gives the state names (full 18-state or reduced model).
     maxima : dict, optional
-        Overrides of :data:`BRYSON_MAX` (keys: velocity, rate, angle, position_xy,
+        Overrides of :data:`BRYSON_MAX` (keys: velocity, surge_velocity, rate, angle, position_xy,
         position_z, tether_length, winch_speed, input), SI units.
 
     Returns

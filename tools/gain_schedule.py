@@ -21,7 +21,8 @@ from firmware.parameters import MAX_SCHEDULE_POINTS, N_OUT, format_value, schedu
 from plant_sim.trim import Trim, trim
 from plant_sim.vehicle import P_WINCH_NED, Vehicle
 
-from .control_design import Design, design
+from .control_design import Design, bryson_weights, design
+from .linearise import linearise
 
 log = logging.getLogger("schedule")
 DEFAULT_WINDS = (4.0, 6.0, 8.0, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5, 25.0)
@@ -107,6 +108,9 @@ def build_schedule(
         kw = dict(design_kw)
         if tuning is not False and "eps" not in kw and "p" not in kw:
             kw["eps"], kw["p"] = tuned_eps_p(float(w), tuple(outputs), tuning)
+        if w >= SURGE_WEIGHT_FROM and "Q" not in kw:
+            kw["lin"] = linearise(tr)
+            kw["Q"], kw["R"] = bryson_weights(kw["lin"], {"surge_velocity": SURGE_MAX})
         d = design(tr, outputs=outputs, dt=dt, **kw)
         if "roll" in outputs and len(outputs) > 1:
             decay = closed_loop_decay(d)
@@ -117,6 +121,19 @@ def build_schedule(
             progress(i + 1, len(winds), w)
     return out
 
+
+#: From this wind speed (m/s) on, the schedule's points weight the surge velocity u with a
+#: largest deviation of SURGE_MAX (m/s) instead of the core's 0.5 m/s. At high wind the
+#: surge pendulum and the altitude loop swing the shroud up and down wind at 2-3 m/s with
+#: every winch near its limit; the lines unload as they pay out and the shroud departs in
+#: yaw and roll together. Flown 150 s in Dryden turbulence at scale 0.5 after a pitch
+#: set-point of 8 deg (5 seeds), the worst roll at 17.5 / 21 / 25 m/s was 43 / 51 / 43 deg
+#: with 0.5 m/s and 11 / 15 / 14 deg with 0.2 m/s; at 4 and 8 m/s the two agree within a
+#: degree; at 13 and 15 m/s the heavier weight does not help (one of three seeds at 15 m/s
+#: rolled over with it), so those points keep the core's weights, as does the 8 m/s point
+#: the paper's figures come from.
+SURGE_WEIGHT_FROM = 17.5
+SURGE_MAX = 0.2
 
 #: Slowest closed-loop decay rate (1/s) a point must have to keep roll as an output. Roll
 #: acts through the slow sway / yaw modes (G(0)'s roll row is small), and at low wind the

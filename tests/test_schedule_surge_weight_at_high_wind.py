@@ -1,0 +1,67 @@
+"""The gain schedule's heavier weight on the surge velocity at high wind
+(tools/gain_schedule.py SURGE_WEIGHT_FROM, SURGE_MAX): its points from 17.5 m/s weight u
+with Bryson 1 / 0.2^2 = 25, the others (and the 8 m/s design of the paper) with the core's
+1 / 0.5^2 = 4; and, flown, what it is for: 150 s at 21 m/s in Dryden turbulence (scale 0.5,
+seed 5) after a pitch set-point of 8 deg, the shroud stays below 20 deg of roll, where the
+schedule with the core's weight at every point rolled it past 35 deg (51 deg measured)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rig_files import session_params
+
+import tools.gain_schedule as gs
+from firmware.parameters import read_parm
+from plant_sim.scenario import load_scenario
+from plant_sim.vehicle import load_vehicle
+from tools.closed_loop import run_in_process
+from tools.faults import write_toml
+from tools.hil import _read_params, prepare_params
+from tools.run_metrics import read_truth
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+def test_surge_weight_only_at_the_high_wind_points():
+    designs = gs.build_schedule(load_vehicle(None))
+    for d in designs:
+        u = d.state_names.index("u")
+        want = 1.0 / 0.2**2 if d.wind_speed >= 17.5 else 1.0 / 0.5**2
+        assert d.Q[u, u] == pytest.approx(want), d.wind_speed
+        assert d.Q[1, 1] == pytest.approx(1.0 / 0.5**2)  # v keeps the core's weight
+        assert d.stable, d.wind_speed
+
+
+def _fly(tmp_path, gains_path) -> float:
+    sc = {
+        "run": {"duration": 150.0, "seed": 5, "control_rate": 100.0},
+        "initial": {"altitude": 155.7, "pitch": 4.7, "roll": 0.0},
+        "wind": {"mean_speed": 21.0, "reference_height": 150.0, "turbulence_scale": 0.5},
+        "sensors": {"noise": True},
+        "setpoints": [{"time": 20.0, "altitude": 155.7, "pitch": 8.0}],
+    }
+    write_toml(tmp_path / "scenario.toml", sc)
+    s = load_scenario(tmp_path / "scenario.toml")
+    _, rig = prepare_params(s, tmp_path, str(gains_path))
+    run_in_process(s, _read_params(gains_path, rig), tmp_path, tap_bus=False)
+    truth = read_truth(tmp_path / "truth.csv")
+    return float(np.degrees(np.abs(truth["phi"])).max())
+
+
+def test_high_wind_pitch_up_stays_upright_with_the_surge_weight(
+    tmp_path_factory, tmp_path, monkeypatch
+):
+    gains, _ = session_params(tmp_path_factory, DATA / "quantised_steps.toml")
+    assert read_parm(gains)["SCH_COUNT"] == len(gs.DEFAULT_WINDS)
+    (tmp_path / "with").mkdir()
+    roll_with = _fly(tmp_path / "with", gains)
+    # The same schedule with the core's surge weight at every point.
+    monkeypatch.setattr(gs, "SURGE_WEIGHT_FROM", float("inf"))
+    plain = tmp_path / "plain.parm"
+    gs.write_parm(plain, gs.schedule_params(gs.build_schedule(load_vehicle(None))))
+    (tmp_path / "plain").mkdir()
+    roll_plain = _fly(tmp_path / "plain", plain)
+    print(f"\nworst roll at 21 m/s: {roll_with:.1f} deg with, {roll_plain:.1f} deg without")
+    assert roll_with < 20.0
+    assert roll_plain > 35.0
