@@ -141,17 +141,12 @@ class Estimator:
     @staticmethod
     def _read_geometry(p):
         """(attachments (3, 3) body, winches (3, 3) NED, EA), or None without an EA."""
-        try:
-            ea = float(p["TETH_EA"])
-            attach = np.array(
-                [[p[f"TETH_ATT{i}_{a}"] for a in "XYZ"] for i in (1, 2, 3)], dtype=float
-            )
-            winch = np.array(
-                [[p[f"WNCH_POS{i}_{a}"] for a in "NED"] for i in (1, 2, 3)], dtype=float
-            )
-        except KeyError:
+        ea = float(p["TETH_EA"])
+        if ea <= 0.0:
             return None
-        return (attach, winch, ea) if ea > 0.0 else None
+        attach = np.array([[p[f"TETH_ATT{i}_{a}"] for a in "XYZ"] for i in (1, 2, 3)], float)
+        winch = np.array([[p[f"WNCH_POS{i}_{a}"] for a in "NED"] for i in (1, 2, 3)], float)
+        return attach, winch, ea
 
     def _correct_lengths(self, t_us: int, dt: float, rot: np.ndarray, lu_enc) -> None:
         """Pull each taut line's correction toward its geometric length (module docstring)."""
@@ -167,6 +162,7 @@ class Estimator:
         pos = np.array([self.pos_f[0], self.pos_f[1], -self.h])
         gain = min(1.0, dt / tc)
         deadband = self.p["EST_LEN_DB"]
+        taut = self.p["FS_TENS_MIN"]
         for i in range(3):
             seen = self.tension_t_us[i]
             if seen is None or (t_us - seen) * 1e-6 > stale:
@@ -174,7 +170,7 @@ class Estimator:
             ten = self.tension[i]
             ell = float(np.linalg.norm(pos + rot @ attach[i] - winch[i]))
             lu = lu_enc[i] + self.len_correction[i]
-            if ten >= self.p["FS_TENS_MIN"]:
+            if ten >= taut:
                 lu_geo = ell * ea / (ea + ten)  # T = EA (l - l_u) / l_u
             else:
                 # A slack line is at least as long as the distance it spans: a bound only.

@@ -26,10 +26,10 @@ DATA = __import__("pathlib").Path(__file__).parent / "data"
 def test_surge_weight_only_at_the_high_wind_points():
     designs = gs.build_schedule(load_vehicle(None))
     for d in designs:
-        u = d.state_names.index("u")
+        u, v = d.state_names.index("u"), d.state_names.index("v")
         want = 1.0 / 0.2**2 if d.wind_speed >= 17.5 else 1.0 / 0.5**2
         assert d.Q[u, u] == pytest.approx(want), d.wind_speed
-        assert d.Q[1, 1] == pytest.approx(1.0 / 0.5**2)  # v keeps the core's weight
+        assert d.Q[v, v] == pytest.approx(1.0 / 0.5**2)  # v keeps the core's weight
         assert d.stable, d.wind_speed
 
 

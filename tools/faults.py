@@ -451,7 +451,7 @@ def run_table(
     md = [
         "# Failsafe table, rehearsed",
         "",
-        f"Each case: hold at 150 m, {BASE['wind']['mean_speed'] if wind is None else wind:g} "
+        f"Each case: hold at 150 m, {BASE_WIND if wind is None else wind:g} "
         f"m/s; the fault from t = {FAULT_START:g} s for its "
         "duration (scenario in `<case>/scenario.toml`, plot in `<case>/<case>.png`).",
         "",
