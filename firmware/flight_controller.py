@@ -54,6 +54,28 @@ WIND_FILTER_TC = 10.0  # s: the schedule follows the mean wind, not the gusts
 # A roll set-point within this of level is accepted where roll is not controlled (level is
 # what the symmetric trim flies; the ground stations send roll 0 with every pitch command).
 ROLL_LEVEL_TOL = math.radians(0.5)
+PITCH_LIMIT_HYST = math.radians(0.5)  # the "limit lifted" notice waits for this much room
+
+
+def pitch_ceiling(p, wind: float | None) -> float:
+    """Highest pitch (rad) the set-point ramp may follow at a mean wind (m/s).
+
+    ENV_PITCH_MAX up to ENV_HW_FROM, falling linearly to ENV_PITCH_HW at ENV_HW_FULL and
+    held there; never below ENV_PITCH_MIN. At high wind a high pitch is a high lift: the
+    shroud flown at 9 deg in the fault table's turbulence departs in roll and yaw at 16-23
+    m/s (and at 7 deg at 20-23 m/s), at 5-6.5 deg it does not. Without a wind reading
+    (before the first anemometer frame) the ceiling is ENV_PITCH_MAX.
+    """
+    top = p["ENV_PITCH_MAX"]
+    if wind is not None:
+        lo, hi = p["ENV_HW_FROM"], p["ENV_HW_FULL"]
+        if wind >= hi:
+            top = min(top, p["ENV_PITCH_HW"])
+        elif wind > lo:
+            top = min(top, top + (p["ENV_PITCH_HW"] - top) * (wind - lo) / (hi - lo))
+    return math.radians(max(top, p["ENV_PITCH_MIN"]))
+
+
 #: estimator input fed by each sensor frame (the failsafes name the input that failed)
 FRAME_SOURCE = {
     "IMU_Attitude": "imu_att", "IMU_Rates": "imu_rate", "GNSS_Altitude": "alt",
@@ -129,6 +151,7 @@ class FlightController:
         self.mission = sorted(mission or [], key=lambda s: s[0])
         self.target = None  # (altitude m, pitch rad, roll rad)
         self.setpoint = None  # ramped set-point in force
+        self.pitch_limited = False  # the wind's pitch ceiling is holding the target down
         self.manual_rate = np.zeros(3)
         self.commands = np.zeros(3)  # line speed, m/s
         self.line_speed_sent = np.zeros(3)  # what the last Set_Input_Vel frames said, m/s
@@ -434,7 +457,7 @@ class FlightController:
             self.setpoint = list(self.measured_outputs())
         if self.target is None:
             self.target = tuple(self.setpoint)
-        target = self.fs.target(self.target)
+        target = self._pitch_limited(self.fs.target(self.target))
         rates = (
             self.p["CTL_ALT_RAMP"],
             math.radians(self.p["CTL_ATT_RAMP"]),
@@ -444,6 +467,26 @@ class FlightController:
             step = rates[i] * self.dt
             d = target[i] - self.setpoint[i]
             self.setpoint[i] += max(-step, min(step, d))
+
+    def _pitch_limited(self, target):
+        """The target with its pitch below the wind's ceiling (the operator's set-point is
+        kept, and followed again when the wind drops); a notice when the limit starts and
+        when it lifts."""
+        ceiling = pitch_ceiling(self.p, self.wind_f)
+        alt, pitch, roll = target
+        if pitch > ceiling:
+            if not self.pitch_limited:
+                self.pitch_limited = True
+                self.event(
+                    f"pitch limited to {math.degrees(ceiling):.1f} deg at {self.wind_f:.1f} "
+                    f"m/s wind (set-point {math.degrees(pitch):.1f} deg kept)",
+                    "warning",
+                )
+            return (alt, ceiling, roll)
+        if self.pitch_limited and pitch <= ceiling - PITCH_LIMIT_HYST:
+            self.pitch_limited = False
+            self.event(f"pitch limit lifted: following {math.degrees(pitch):.1f} deg", "notice")
+        return target
 
     def _send_commands(self):
         live = self.armed and self.mode != STANDBY

@@ -44,7 +44,10 @@ def _fly(tmp_path, gains_path) -> float:
     write_toml(tmp_path / "scenario.toml", sc)
     s = load_scenario(tmp_path / "scenario.toml")
     _, rig = prepare_params(s, tmp_path, str(gains_path))
-    run_in_process(s, _read_params(gains_path, rig), tmp_path, tap_bus=False)
+    # The wind's pitch ceiling (5 deg at 21 m/s) would keep the 8 deg set-point from being
+    # flown at all: it is turned off, the weight is what is measured here.
+    values = {**_read_params(gains_path, rig), "ENV_PITCH_HW": 15.0}
+    run_in_process(s, values, tmp_path, tap_bus=False)
     truth = read_truth(tmp_path / "truth.csv")
     return float(np.degrees(np.abs(truth["phi"])).max())
 

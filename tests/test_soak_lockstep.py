@@ -19,6 +19,7 @@ import csv
 import json
 from pathlib import Path
 
+import pytest
 from rig_files import session_params
 
 from tools.soak import format_soak, run_lockstep_soak, soak_failures, soak_plan
@@ -40,6 +41,25 @@ def test_plan_is_seeded_and_covers_the_envelope():
     assert max(means) - min(means) > 10.0  # it wanders over the envelope
     assert len(a["faults"]) >= 60 and len({f["case"] for f in a["faults"]}) >= 20
     assert len(a["commands"]) >= 100
+
+
+def test_plan_flies_the_drive_stall_during_a_climb_as_the_table_does():
+    for seed in (1, 2, 3):
+        plan = soak_plan(HOURS, seed)
+        cmds = plan["commands"]
+        assert [c["time"] for c in cmds] == sorted(c["time"] for c in cmds)
+        stalls = [f for f in plan["faults"] if f["case"] == "drive_stall"]
+        assert stalls, seed
+        for f in stalls:
+            # the operator's own set-point in force then, 5 m higher, at the stall's start
+            (climb,) = [c for c in cmds if c["time"] == f["start"]]
+            before = [c for c in cmds if c["time"] < f["start"]]
+            alt0, pitch0 = (before[-1]["altitude"], before[-1]["pitch"]) if before else (150, 5)
+            assert climb["altitude"] == pytest.approx(alt0 + 5.0)
+            assert climb["pitch"] == pitch0
+        # every other command is one of the planned every COMMAND_EVERY_S (180 s)
+        others = [c for c in cmds if c["time"] not in {f["start"] for f in stalls}]
+        assert all(c["time"] % 180.0 == 0.0 for c in others)
 
 
 def test_soak_every_fault_detected_and_recovered(tmp_path_factory, tmp_path):

@@ -29,7 +29,7 @@ from firmware.failsafe import rule_table
 from plant_sim.scenario import load_scenario
 
 from .closed_loop import run_in_process
-from .faults import FAULT_TABLE, write_toml
+from .faults import BASE, FAULT_START, FAULT_TABLE, write_toml
 from .json_out import json_ready
 from .run_metrics import SLACK_TENSION_N, read_truth
 
@@ -75,6 +75,7 @@ def soak_plan(hours: float, seed: int) -> dict:
                 "pitch": round(float(rng.uniform(3.0, 10.0)), 1),
             }
         )
+    commands = sorted(commands + _case_setpoints(faults, commands), key=lambda c: c["time"])
     scenario = {
         "run": {"duration": duration, "seed": int(seed), "control_rate": 100.0},
         "initial": {"altitude": 150.0, "pitch": 5.0, "roll": 0.0},
@@ -88,6 +89,30 @@ def soak_plan(hours: float, seed: int) -> dict:
         "faults": [{k: v for k, v in f.items() if k != "case"} for f in faults],
     }
     return {"scenario": scenario, "faults": faults, "commands": commands}
+
+
+def _case_setpoints(faults: list[dict], commands: list[dict]) -> list[dict]:
+    """The operator's part of a case flown as the fault table flies it: a case with
+    set-points (the drive stall, during a 5 m climb) gets them as commands at its start,
+    relative to the table's trim (150 m) and to the target then in force. A stalled drive
+    that is commanded to stand still cannot be told from a working one: without the climb
+    its detection time is the noise's, not the rule's."""
+    by_case = {c.name: c for c in FAULT_TABLE}
+    base_alt = BASE["initial"]["altitude"]
+    out = []
+    for f in faults:
+        for sp in by_case[f["case"]].setpoints:
+            t = round(f["start"] + sp["time"] - FAULT_START, 2)
+            before = [c for c in commands if c["time"] <= t]
+            alt, pitch = (
+                (before[-1]["altitude"], before[-1]["pitch"])
+                if before
+                else (base_alt, BASE["initial"]["pitch"])
+            )
+            out.append(
+                {"time": t, "altitude": round(alt + sp["altitude"] - base_alt, 1), "pitch": pitch}
+            )
+    return out
 
 
 class Operator:
