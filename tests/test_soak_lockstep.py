@@ -8,9 +8,9 @@ log written.
 
 Before the schedule left roll out at 4 m/s (its square design is unstable there) this very
 soak had a tether slack 20 % of the time, flew from the ground to 531 m and missed 5 of its
-72 faults. Seeds 1 and 3 do not pass yet: each loses the shroud once at 13-21 m/s after a
-fault (a line slipping, a winch stalling during a climb) sets off a roll departure that the
-winches, at their 1 m/s, cannot catch (see the session note); seed 2 is the one flown here.
+72 faults. With the wind's pitch ceiling seed 1 passes too (it lost the shroud at 20 m/s
+after a set-point of 8.7 deg before); seed 3 does not yet (a drive stall at 25 m/s, 5.1 h
+in, see the session note). Seed 2 is the one flown here.
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def test_soak_every_fault_detected_and_recovered(tmp_path_factory, tmp_path):
     assert s["unexplained_failsafes"] == []
     assert s["active_at_end"] == []
     assert 100.0 < s["altitude_range_m"][0] and s["altitude_range_m"][1] < 200.0  # it flew
-    assert s["slack_time_fraction"] < 0.02  # 0.43 % here: the slack fault and wind steps
+    assert s["slack_time_fraction"] < 0.02  # 0.22 % here: the slack fault and wind steps
     assert s["sync_gaps"] == 0 and s["scheduler"]["ticks"] == int(SOAK_HOURS * 3600 * 100)
     acc = s["command_acks"].get("MAV_RESULT_ACCEPTED", 0)
     assert acc >= 0.9 * s["commands_sent"] > 0  # (commands sent while the link is cut are lost)

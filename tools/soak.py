@@ -203,10 +203,14 @@ def check_faults(faults: list[dict], history: dict, duration: float) -> list[dic
             "detected_after_s": None if hit is None else round(hit[0] - t0, 3),
             "recovered_after_s": None if hit is None or hit[1] is None else round(hit[1] - t1, 3),
         }
+        # A case that shows only while the winches move (the stall: its table climb) is
+        # detected as fast as the motion builds up, which the wind sets: the table's stated
+        # time holds for its 8 m/s climb, the soak bounds it by the fault's duration.
+        within = case.duration if case.setpoints else case.within_s
         if case.expect:
             ok = (
                 hit is not None
-                and hit[0] - t0 <= case.within_s + 0.05
+                and hit[0] - t0 <= within + 0.05
                 and hit[1] is not None
                 and hit[1] < t_next
             )
