@@ -477,9 +477,12 @@ class FlightController:
         if pitch > ceiling:
             if not self.pitch_limited:
                 self.pitch_limited = True
+                # Without a wind reading the ceiling is ENV_PITCH_MAX, which a target armed
+                # from the measured attitude can still exceed.
+                at = "no wind reading" if self.wind_f is None else f"{self.wind_f:.1f} m/s wind"
                 self.event(
-                    f"pitch limited to {math.degrees(ceiling):.1f} deg at {self.wind_f:.1f} "
-                    f"m/s wind (set-point {math.degrees(pitch):.1f} deg kept)",
+                    f"pitch limited to {math.degrees(ceiling):.1f} deg at {at} "
+                    f"(set-point {math.degrees(pitch):.1f} deg kept)",
                     "warning",
                 )
             return (alt, ceiling, roll)

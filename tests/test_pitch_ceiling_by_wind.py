@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from rig_files import session_params
 
-from firmware.flight_controller import pitch_ceiling
+from firmware.flight_controller import FlightController, pitch_ceiling
 from firmware.parameters import ParamStore
 from plant_sim.scenario import load_scenario
 from tools.closed_loop import run_in_process
@@ -51,6 +51,18 @@ def test_ceiling_never_below_the_lowest_pitch_and_off_when_equal():
         assert math.degrees(pitch_ceiling(p, w)) == pytest.approx(p["ENV_PITCH_MAX"])
     p["ENV_PITCH_HW"], p["ENV_PITCH_MAX"] = 5.0, 3.0  # the static limit stays the lower
     assert math.degrees(pitch_ceiling(p, 12.0)) == pytest.approx(3.0)
+
+
+def test_limit_before_any_wind_reading_does_not_stop_the_loop():
+    """Armed at a measured pitch above ENV_PITCH_MAX before the first anemometer frame: the
+    target is held to ENV_PITCH_MAX and the notice says there is no wind reading."""
+    fc = FlightController.__new__(FlightController)
+    fc.p, fc.wind_f, fc.pitch_limited = dict(ParamStore().values), None, False
+    said = []
+    fc.event = lambda text, severity="info": said.append(text)
+    alt, pitch, roll = fc._pitch_limited((150.0, math.radians(20.0), 0.0))
+    assert (alt, roll) == (150.0, 0.0) and math.degrees(pitch) == pytest.approx(15.0)
+    assert said == ["pitch limited to 15.0 deg at no wind reading (set-point 20.0 deg kept)"]
 
 
 def _fly(out, gains, extra=None):

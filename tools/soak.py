@@ -44,6 +44,7 @@ ENVELOPE = (4.0, 25.0)  # m/s
 TURBULENCE = 0.5
 # Every case that needs no parameter of its own (the storm is too long for a slot).
 SOAK_CASES = tuple(c for c in FAULT_TABLE if c.name != "wind_over_envelope" and not c.extra)
+SOAK_INITIAL = {"altitude": 150.0, "pitch": 5.0, "roll": 0.0}  # trim and first target
 TENSION_RULES = ("slack", "overload")  # of the turbulence as much as of any fault
 
 
@@ -78,7 +79,7 @@ def soak_plan(hours: float, seed: int) -> dict:
     commands = sorted(commands + _case_setpoints(faults, commands), key=lambda c: c["time"])
     scenario = {
         "run": {"duration": duration, "seed": int(seed), "control_rate": 100.0},
-        "initial": {"altitude": 150.0, "pitch": 5.0, "roll": 0.0},
+        "initial": dict(SOAK_INITIAL),
         "wind": {
             "mean_speed": mean0,
             "reference_height": 150.0,
@@ -94,7 +95,7 @@ def soak_plan(hours: float, seed: int) -> dict:
 def _case_setpoints(faults: list[dict], commands: list[dict]) -> list[dict]:
     """The operator's part of a case flown as the fault table flies it: a case with
     set-points (the drive stall, during a 5 m climb) gets them as commands at its start,
-    relative to the table's trim (150 m) and to the target then in force. A stalled drive
+    relative to the table's trim (150 m) and to the soak's target then in force. A stalled drive
     that is commanded to stand still cannot be told from a working one: without the climb
     its detection time is the noise's, not the rule's."""
     by_case = {c.name: c for c in FAULT_TABLE}
@@ -104,11 +105,8 @@ def _case_setpoints(faults: list[dict], commands: list[dict]) -> list[dict]:
         for sp in by_case[f["case"]].setpoints:
             t = round(f["start"] + sp["time"] - FAULT_START, 2)
             before = [c for c in commands if c["time"] <= t]
-            alt, pitch = (
-                (before[-1]["altitude"], before[-1]["pitch"])
-                if before
-                else (base_alt, BASE["initial"]["pitch"])
-            )
+            last = before[-1] if before else SOAK_INITIAL
+            alt, pitch = last["altitude"], last["pitch"]
             out.append(
                 {"time": t, "altitude": round(alt + sp["altitude"] - base_alt, 1), "pitch": pitch}
             )
