@@ -7,7 +7,9 @@ and registers three tasks in its task table:
     Non-blocking socket reads with bounded work: at most ``max_datagrams`` datagrams and
     ``rx_budget_us`` of execution time are started per tick, at most ``max_messages``
     messages are handled per tick (the rest wait in a bounded queue; what overflows it is
-    dropped and counted). A datagram that does not start with a MAVLink start byte is
+    dropped and counted). The time budget holds in real time only: in lockstep the bounds
+    are the counts, so that the tick a message is handled in, and so the flight, does not
+    depend on the machine's load. A datagram that does not start with a MAVLink start byte is
     dropped unparsed; each datagram is parsed on its own (a truncated packet never swallows
     the next datagram). Random bytes, truncated or corrupted packets and floods cost at
     most that bounded work and are counted, never raised.
@@ -518,8 +520,10 @@ class MavlinkLink:
     def _service_rx(self) -> None:
         """One tick's bounded receive work (see the module docstring)."""
         c = self.counters
+        # In lockstep the vehicle's time stands still within a tick: a wall-clock bound
+        # there would only make the flight depend on the machine's load.
         clock = time.perf_counter_ns
-        deadline = clock() + self.rx_budget_ns
+        deadline = clock() + self.rx_budget_ns if self.fc.realtime else math.inf
         handled = 0
         while self.pending and handled < self.max_messages and clock() < deadline:
             self._handle_safely(self.pending.popleft())

@@ -5,9 +5,10 @@ Lockstep (in one process, as ``tools.closed_loop.run_in_process`` with the link
 attached): the plant and the firmware step on a python-can ``virtual`` bus while another
 process (niced, so that it does not take the CPU from the loop it attacks) floods the
 link's UDP port for 2 s of wall time. The bound that keeps the loop safe is the link's:
-per tick at most 16 datagrams and 48 messages, and no new datagram or message after 1 ms
-of receive work (one datagram of at most 2048 bytes may finish after it); the rest waits
-in the kernel's socket buffer, or in a 256-message queue, or is dropped and counted.
+per tick at most 16 datagrams and 48 messages (in real time also no new datagram or
+message after 1 ms of receive work; in lockstep that time bound is off, or the flight would
+depend on the machine's load); the rest waits in the kernel's socket buffer, or in a
+256-message queue, or is dropped and counted.
 What must hold: every sync answered (no gap), no tick reading more datagrams or handling
 more messages than the bound (counted, so the check does not depend on how fast the
 machine is; task times are printed, not asserted), the trajectory bit for bit the one of
@@ -177,6 +178,36 @@ def test_flood_of_bad_and_valid_packets_in_lockstep(tmp_path):
         assert np.array_equal(quiet.node.plant.x, final)
     finally:
         quiet.close()
+
+
+def test_lockstep_handles_a_command_in_its_tick_whatever_the_time_budget(tmp_path):
+    """A receive budget of 0 us, the limit of a loaded machine (every tick over budget
+    before it starts): in lockstep a command is still answered in the tick it arrives in,
+    because the bound there is counted work, not wall-clock time. With a wall-clock bound
+    the command would wait in the queue for good."""
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", free_udp_port()))
+    gcs.setblocking(False)
+    run = InProcessRun(tmp_path / "no-budget", gcs.getsockname()[1])
+    try:
+        run.link.rx_budget_ns = 0
+        for _ in range(100):
+            run.step()
+        _acks(gcs)
+        cmd = mavlink.MAVLink(None, 255, 190)
+        av = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+        buf = cmd.command_long_encode(
+            1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, av, 0, 0, 0, 0, 0, 0
+        )
+        gcs.sendto(buf.pack(cmd), ("127.0.0.1", run.link.local_address[1]))
+        run.step()
+        time.sleep(0.05)  # the ACK's way back through the loopback interface
+        acks = _acks(gcs)
+        assert [(a.command, a.result) for a in acks] == [(mavlink.MAV_CMD_REQUEST_MESSAGE, 0)]
+        assert not run.link.pending
+    finally:
+        run.close()
+        gcs.close()
 
 
 def test_loop_rate_holds_in_real_time_under_flood(tmp_path):

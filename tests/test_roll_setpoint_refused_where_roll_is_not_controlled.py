@@ -1,5 +1,6 @@
 """A roll set-point is refused, with the reason, where the gain schedule leaves roll out
-(4 and 6 m/s: the roll column of the integral gain is zero there; the parameter file's
+(4 and 6 m/s, and from 17.5 m/s on: the roll column of the integral gain is zero there;
+between 6 and 8 m/s it fades in, between 15 and 17.5 out; the parameter file's
 zero columns are checked in test_schedule_every_point_stable_...), while level (0 deg) is
 accepted; where roll is controlled (12.5 m/s) the same set-point is taken. The firmware is
 the real FlightController with the session's schedule, its gains put in force as its 1 Hz
@@ -39,7 +40,7 @@ def _at(fc, wind):
     fc.ctl.set_gains(*fc.schedule.at(wind))
 
 
-@pytest.mark.parametrize("wind", [4.0, 5.0, 6.0])
+@pytest.mark.parametrize("wind", [4.0, 5.0, 6.0, 17.5, 20.0, 25.0])
 def test_roll_refused_where_not_controlled_level_accepted(fc, wind):
     _at(fc, wind)
     assert not fc.roll_controlled()

@@ -3,7 +3,8 @@
 with Bryson 1 / 0.2^2 = 25, the others (and the 8 m/s design of the paper) with the core's
 1 / 0.5^2 = 4; and, flown, what it is for: 150 s at 21 m/s in Dryden turbulence (scale 0.5,
 seed 5) after a pitch set-point of 8 deg, the shroud stays below 20 deg of roll, where the
-schedule with the core's weight at every point rolled it past 35 deg (51 deg measured)."""
+schedule with the core's weight at every point rolled it past 35 deg (44 deg measured; 51
+deg while the high-wind points still had roll as an output)."""
 
 from __future__ import annotations
 

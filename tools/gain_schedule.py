@@ -92,14 +92,18 @@ def build_schedule(
     dt: float = 0.01,
     progress=None,
     tuning=None,
+    roll_out_from: float | None = None,
     **design_kw,
 ) -> list[Design]:
     """One design per wind speed (m/s) at the given altitude (m) and pitch (rad).
 
     Without ``eps`` and ``p`` in ``design_kw`` each point takes its eps and p from the tuned
     table (``tuning``: None for :data:`TUNED`, a dict of the same form, or False for the
-    core's defaults), see :func:`tuned_eps_p`.
+    core's defaults), see :func:`tuned_eps_p`. Roll, if among the outputs, is left out at
+    the points whose loop with it decays too slowly (:data:`ROLL_MIN_DECAY`) and from
+    ``roll_out_from`` m/s on (default :data:`ROLL_OUT_FROM`; ``math.inf`` keeps it).
     """
+    roll_out_from = ROLL_OUT_FROM if roll_out_from is None else float(roll_out_from)
     if len(winds) > MAX_SCHEDULE_POINTS:
         raise ValueError(f"at most {MAX_SCHEDULE_POINTS} schedule points, got {len(winds)}")
     out = []
@@ -111,11 +115,13 @@ def build_schedule(
         if w >= SURGE_WEIGHT_FROM and "Q" not in kw:
             kw["lin"] = linearise(tr)
             kw["Q"], kw["R"] = bryson_weights(kw["lin"], {"surge_velocity": SURGE_MAX})
-        d = design(tr, outputs=outputs, dt=dt, **kw)
-        if "roll" in outputs and len(outputs) > 1:
-            decay = closed_loop_decay(d)
-            if decay < ROLL_MIN_DECAY:
-                d = _without_roll(tr, decay, outputs, dt, kw)
+        with_roll = "roll" in outputs and len(outputs) > 1
+        if with_roll and w >= roll_out_from:
+            d = _without_roll(tr, outputs, dt, kw, {"wind_from": roll_out_from})
+        else:
+            d = design(tr, outputs=outputs, dt=dt, **kw)
+            if with_roll and (decay := closed_loop_decay(d)) < ROLL_MIN_DECAY:
+                d = _without_roll(tr, outputs, dt, kw, {"decay_with_roll": decay})
         out.append(d)
         if progress:
             progress(i + 1, len(winds), w)
@@ -146,6 +152,18 @@ SURGE_MAX = 0.2
 #: only if its loop decays faster than a 133 s time constant.
 ROLL_MIN_DECAY = 0.0075
 
+#: From this wind speed (m/s) on, the schedule's points leave roll out (altitude and pitch
+#: only), whatever their decay. One differential input, the aft lines, serves roll, yaw and
+#: sway, and the roll integral holds the roll level where the lines would bring the shroud
+#: back over the winches: after a drive stall during a climb (the fault table's case; the
+#: stalled aft line stopped 0.3-0.8 m short of the other) the shroud kept 3-4 deg of yaw and
+#: crabbed sideways, 40 m in a minute, until it departed in roll and yaw (the 6 h soak's
+#: seed 3 at 25 m/s). Flown 150 s in turbulence (scale 0.5, seeds 1-3) from 5 deg with that
+#: stall during a 12 m climb, the schedule with roll lost the shroud in 3 / 3 / 2 / 2 of 3
+#: flights at 17.5 / 20 / 22 / 24 m/s, without it in none. Without the stall (pitch ceiling
+#: off, 5-7 deg, 13-24.5 m/s) the two rolled alike, within 12 deg.
+ROLL_OUT_FROM = 17.5
+
 
 def closed_loop_decay(d: Design) -> float:
     """The slowest decay rate (1/s) of a design's closed loop: -max Re of the continuous
@@ -155,8 +173,9 @@ def closed_loop_decay(d: Design) -> float:
     return min(cont, disc)
 
 
-def _without_roll(tr, decay_with_roll: float, outputs, dt, kw) -> Design:
-    """The same point designed without the roll output (its eps and p entries dropped)."""
+def _without_roll(tr, outputs, dt, kw, why: dict) -> Design:
+    """The same point designed without the roll output (its eps and p entries dropped);
+    ``why`` (the slow decay with roll, or the wind it is left out from) goes in its extra."""
     keep = [j for j, o in enumerate(outputs) if o != "roll"]
     kw2 = dict(kw)
     for key in ("eps", "p"):
@@ -164,12 +183,15 @@ def _without_roll(tr, decay_with_roll: float, outputs, dt, kw) -> Design:
         if v is not None and np.ndim(v) > 0 and len(v) == len(outputs):
             kw2[key] = [v[j] for j in keep]
     d = design(tr, outputs=tuple(outputs[j] for j in keep), dt=dt, **kw2)
-    log.warning(
-        "%g m/s: roll left out of this schedule point (closed loop with roll decays at "
-        "%.4f /s, below %g /s); altitude and pitch only",
-        d.wind_speed, decay_with_roll, ROLL_MIN_DECAY,
-    )  # fmt: skip
-    d.extra["roll_left_out"] = {"decay_with_roll": decay_with_roll}
+    if "decay_with_roll" in why:
+        log.warning(
+            "%g m/s: roll left out of this schedule point (closed loop with roll decays at "
+            "%.4f /s, below %g /s); altitude and pitch only",
+            d.wind_speed, why["decay_with_roll"], ROLL_MIN_DECAY,
+        )  # fmt: skip
+    else:
+        log.info("%g m/s: roll left out (from %g m/s on)", d.wind_speed, why["wind_from"])
+    d.extra["roll_left_out"] = dict(why)
     return d
 
 

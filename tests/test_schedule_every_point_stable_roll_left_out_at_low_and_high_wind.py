@@ -2,7 +2,8 @@
 matrices (continuous with K, and the discrete loop the firmware runs); roll is an output only
 where its loop decays fast enough, and at 4 m/s the square (altitude, pitch, roll) design,
 rebuilt here, is unstable: that is why the schedule leaves roll out there (and at 6 m/s,
-where it decays at only 0.005 /s)."""
+where it decays at only 0.005 /s). From 17.5 m/s on roll is left out by rule (ROLL_OUT_FROM;
+what that is for is flown in test_drive_stall_during_climb_at_high_wind_upright.py)."""
 
 import math
 
@@ -12,7 +13,7 @@ import pytest
 from plant_sim.trim import trim
 from plant_sim.vehicle import load_vehicle
 from tools.control_design import design
-from tools.gain_schedule import ROLL_MIN_DECAY, build_schedule, tuned_eps_p
+from tools.gain_schedule import ROLL_MIN_DECAY, ROLL_OUT_FROM, build_schedule, tuned_eps_p
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +41,11 @@ def test_every_point_stable_from_its_matrices(schedule):
 def test_roll_left_out_only_where_its_loop_does_not_decay(schedule):
     veh = load_vehicle()
     dropped = [d.wind_speed for d in schedule if "roll" not in d.output_names]
-    assert dropped == [4.0, 6.0]
+    assert ROLL_OUT_FROM == 17.5
+    assert dropped == [4.0, 6.0, 17.5, 20.0, 22.5, 25.0]
+    for d in schedule[6:]:
+        assert d.extra["roll_left_out"] == {"wind_from": 17.5}
+        assert d.output_names == ("altitude", "pitch") and d.stable
     for d in schedule:
         if "roll" in d.output_names:
             ev, evd = _closed_loops(d)
@@ -67,6 +72,19 @@ def test_schedule_parameters_have_a_zero_roll_column_where_roll_is_left_out(sche
     assert [params[n] for n in schedule_names(1)["KI"] if n.endswith("_2")] == [0.0] * 3
     roll_column_8 = [n for n in schedule_names(2)["KI"] if n.endswith("_2")]
     assert any(params[n] != 0.0 for n in roll_column_8)
+    for point in range(6, 10):  # 17.5-25 m/s: no roll column in the gains either
+        for group in ("KI", "KP"):
+            col = [params[n] for n in schedule_names(point)[group] if n.endswith("_2")]
+            assert col == [0.0] * 3, (point, group)
+
+
+def test_roll_kept_at_high_wind_when_asked(schedule):
+    """``roll_out_from=inf`` keeps roll at the high-wind points (the flight test's
+    comparison): the same altitude-pitch part of the design, a roll column added."""
+    kept = build_schedule(load_vehicle(), winds=(20.0,), roll_out_from=math.inf)[0]
+    assert kept.output_names == ("altitude", "pitch", "roll") and kept.stable
+    assert "roll_left_out" not in kept.extra
+    assert np.abs(kept.Ki[:, 2]).max() > 0
 
 
 def test_six_metres_per_second_square_design_decays_too_slowly(schedule):
