@@ -37,7 +37,13 @@ Analytic redundancy for the failsafes (``firmware/failsafe.py``): two slow kinem
 references, corrected toward the measurement with the long time constant ``FS_REF_TC``:
 the attitude propagated by the gyros, the altitude propagated by the GNSS vertical speed.
 Their innovations (measurement minus reference) stay at the noise level in healthy flight
-and grow with a bias, a drift or extra noise of the AHRS or the altimeter. Fallbacks, set by
+and grow with a bias, a drift or extra noise of the AHRS or the altimeter. The gyros are
+integrated once a period, on the period's last frame: while the bus brings more than one
+gyro frame a period (``BURST_PERIODS`` running: a delay that ends, hands over the held
+frames with the new ones; duplicates) the frames are of more than one instant, the
+reference would miss the motion between them and read as an AHRS fault, and the fallback
+would then fly on that wrong reference. So the attitude reference is started again from
+the AHRS then, as after a gap in either. Fallbacks, set by
 the failsafe manager: ``att_fallback`` (attitude from the gyros alone), ``alt_fallback``
 (altitude from the GNSS vertical speed, or, with that also gone, from the mean unstretched
 tether length scaled by the altitude/length ratio at the moment of the loss: the tether
@@ -52,6 +58,10 @@ import math
 import numpy as np
 
 SOURCES = ("imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel", "enc1", "enc2", "enc3")
+#: Consecutive control periods with more than one gyro frame each after which the attitude
+#: reference is started again from the AHRS (module docstring). Jitter alone cannot bring
+#: two frames a period for three periods running: on average one frame comes per period.
+BURST_PERIODS = 3
 
 
 def _finite(*values) -> bool:
@@ -87,6 +97,8 @@ class Estimator:
         self.att_innov = 0.0  # rad, last max(|roll|, |pitch|) innovation
         self.att_fallback = False
         self._att_ref_lost = False
+        self._rate_frames = 0  # gyro frames since the last update
+        self._burst = 0  # consecutive periods with more than one
         self._h_ref_lost = False
         self.gnss_fallback = False
         self._alt_fallback = False
@@ -112,6 +124,7 @@ class Estimator:
     def on_rates(self, t_us, p, q, r):
         if self._accept("imu_rate", t_us, p, q, r):
             self.rate[:] = (p, q, r)
+            self._rate_frames += 1
 
     def on_altitude(self, t_us, altitude, climb_rate):
         if self._accept("alt", t_us, altitude, climb_rate):
@@ -224,9 +237,12 @@ class Estimator:
         # Failsafe reference: the gyros' attitude, pulled slowly toward the AHRS.
         ref_tc = self.p["FS_REF_TC"]
         rates_fresh = self.age_s("imu_rate", t_us) <= stale
-        if not (att_fresh and rates_fresh):
-            # Without both the AHRS and the gyros the reference cannot be trusted: it is
-            # started again from the AHRS when both are back.
+        self._burst = self._burst + 1 if self._rate_frames > 1 else 0
+        self._rate_frames = 0
+        if not (att_fresh and rates_fresh) or self._burst >= BURST_PERIODS:
+            # Without both the AHRS and the gyros, or with gyro frames of more than one
+            # instant a period, the reference cannot be trusted: it is started again from
+            # the AHRS when both are back (at once, in a burst).
             self._att_ref_lost = self.att_ref is not None or self._att_ref_lost
         if self.att_ref is None or (self._att_ref_lost and att_fresh and rates_fresh):
             if self.last["imu_att"] is not None and att_fresh:
