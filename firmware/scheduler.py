@@ -180,6 +180,7 @@ class Scheduler:
         st = self.stats
         out = {
             "ticks": st.ticks,
+            "elapsed_us": el,
             "period_us": self.period_us,
             "load": self.load(),
             "loop_overruns": st.loop_overruns,

@@ -107,6 +107,21 @@ def _acks(sock: socket.socket) -> list:
                 out.append(m)
 
 
+def _wait_bound(port: int, proc, timeout_s: float = 60.0) -> None:
+    """Until a process has bound the UDP port (its MAVLink link is up): a flood sent before
+    would reach nobody."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        assert proc.poll() is None, "the firmware exited before binding its MAVLink port"
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                return
+        time.sleep(0.05)
+    raise AssertionError(f"nothing bound UDP port {port} within {timeout_s:g} s")
+
+
 def test_flood_of_bad_and_valid_packets_in_lockstep(tmp_path):
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", free_udp_port()))
@@ -211,8 +226,9 @@ def test_lockstep_handles_a_command_in_its_tick_whatever_the_time_budget(tmp_pat
 
 
 def test_loop_rate_holds_in_real_time_under_flood(tmp_path):
-    """Firmware and plant processes paced by the wall clock for 4 s, 3 s of them flooded:
-    the loop keeps its 100 Hz."""
+    """Firmware and plant processes paced by the wall clock, flooded for 3 s once the
+    firmware's port is up, then stopped: the loop keeps its 100 Hz. (The firmware runs until
+    the flood is over: on a loaded machine the niced flood may start seconds late.)"""
     tmp = tmp_path
     path = tmp / "scenario.toml"
     path.write_text(SCENARIO.format(duration=300.0))
@@ -222,21 +238,24 @@ def test_loop_rate_holds_in_real_time_under_flood(tmp_path):
     with start_hub() as hub:
         fw = subprocess.Popen(
             [sys.executable, "-m", "firmware", "--can", hub.spec, "--params", str(gains),
-             "--params", str(rig), "--log-dir", str(tmp), "--realtime", "--duration", "4",
+             "--params", str(rig), "--log-dir", str(tmp), "--realtime", "--duration", "120",
              "--mavlink", f"udpin:127.0.0.1:{port}"],
             cwd=ROOT, env=env,
         )  # fmt: skip
         plant = subprocess.Popen(
             [sys.executable, "-m", "plant_sim.hil_plant", "--scenario", str(path), "--can",
-             hub.spec, "--out", str(tmp), "--realtime", "--duration", "6"],
+             hub.spec, "--out", str(tmp), "--realtime", "--duration", "130"],
             cwd=ROOT, env=env,
         )  # fmt: skip
         try:
+            _wait_bound(port, fw)  # a loaded machine starts the firmware late
             time.sleep(0.5)
             flood = subprocess.run(
                 [sys.executable, *FLOOD, str(port), "3.0"],
-                capture_output=True, text=True, timeout=30, preexec_fn=lambda: os.nice(19),
+                capture_output=True, text=True, timeout=60, preexec_fn=lambda: os.nice(19),
             )  # fmt: skip
+            time.sleep(0.5)
+            fw.send_signal(signal.SIGTERM)
             assert fw.wait(30) == 0
         finally:
             for p in (plant, fw):
@@ -249,9 +268,10 @@ def test_loop_rate_holds_in_real_time_under_flood(tmp_path):
     print({k: s[k] for k in ("ticks", "missed_deadlines", "loop_overruns", "max_loop_us")})
     print({k: (t["overruns"], round(t["max_us"])) for k, t in s["tasks"].items()})
     assert status["mavlink"]["rx_messages"] > 1000 and status["mavlink"]["handler_errors"] == 0
-    # The rate holds: every period of the 4 s run got its tick. Late ticks are counted,
-    # not absorbed; on a 2-core machine that is also running the plant and the flood
-    # sender, up to a quarter of them may start a period late (about 1 in 10 was seen
+    # The rate holds: every period of the run (first tick to last) got its tick. Late ticks
+    # are counted, not absorbed; on a 2-core machine that is also running the plant and the
+    # flood sender, up to a quarter of them may start a period late (about 1 in 10 was seen
     # with both cores loaded by other jobs; none on a quiet machine).
-    assert s["ticks"] >= 0.98 * 400
+    assert s["elapsed_us"] >= 3.5e6  # the flood's 3 s and more
+    assert s["ticks"] >= 0.98 * s["elapsed_us"] / s["period_us"]
     assert s["missed_deadlines"] + s["loop_overruns"] <= 0.25 * s["ticks"]
