@@ -8,9 +8,11 @@ log written.
 
 Before the schedule left roll out at 4 m/s (its square design is unstable there) this very
 soak had a tether slack 20 % of the time, flew from the ground to 531 m and missed 5 of its
-72 faults. With the wind's pitch ceiling seed 1 passes too (it lost the shroud at 20 m/s
-after a set-point of 8.7 deg before); seed 3 does not yet (a drive stall at 25 m/s, 5.1 h
-in, see the session note). Seed 2 is the one flown here.
+72 faults. Seeds 1 and 3 pass too (`lta soak --hours 6 --seed N`), since the wind's pitch
+ceiling (seed 1 had lost the shroud at 20 m/s after a set-point of 8.7 deg), the schedule
+leaving roll out from 17.5 m/s (seed 3 lost it after a drive stall at 25 m/s) and the
+attitude reference restarting after a frame burst (seed 1 lost it after a bus delay at
+21 m/s). Seed 2 is the one flown here.
 """
 
 from __future__ import annotations
