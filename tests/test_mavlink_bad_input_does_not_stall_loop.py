@@ -107,6 +107,14 @@ def _acks(sock: socket.socket) -> list:
                 out.append(m)
 
 
+def _request_version(gcs: socket.socket, port: int) -> None:
+    """A valid command from the ground station: MAV_CMD_REQUEST_MESSAGE AUTOPILOT_VERSION."""
+    cmd = mavlink.MAVLink(None, 255, 190)
+    av = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+    buf = cmd.command_long_encode(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, av, 0, 0, 0, 0, 0, 0)
+    gcs.sendto(buf.pack(cmd), ("127.0.0.1", port))
+
+
 def _wait_bound(port: int, proc, timeout_s: float = 60.0) -> None:
     """Until a process has bound the UDP port (its MAVLink link is up): a flood sent before
     would reach nobody."""
@@ -147,12 +155,7 @@ def test_flood_of_bad_and_valid_packets_in_lockstep(tmp_path):
             run.step()
         # A valid command after the attack is answered.
         _acks(gcs)
-        cmd = mavlink.MAVLink(None, 255, 190)
-        av = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
-        buf = cmd.command_long_encode(
-            1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, av, 0, 0, 0, 0, 0, 0
-        )
-        gcs.sendto(buf.pack(cmd), ("127.0.0.1", run.link.local_address[1]))
+        _request_version(gcs, run.link.local_address[1])
         for _ in range(5):
             run.step()
         acks = _acks(gcs)
@@ -209,12 +212,7 @@ def test_lockstep_handles_a_command_in_its_tick_whatever_the_time_budget(tmp_pat
         for _ in range(100):
             run.step()
         _acks(gcs)
-        cmd = mavlink.MAVLink(None, 255, 190)
-        av = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
-        buf = cmd.command_long_encode(
-            1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, av, 0, 0, 0, 0, 0, 0
-        )
-        gcs.sendto(buf.pack(cmd), ("127.0.0.1", run.link.local_address[1]))
+        _request_version(gcs, run.link.local_address[1])
         run.step()
         time.sleep(0.05)  # the ACK's way back through the loopback interface
         acks = _acks(gcs)

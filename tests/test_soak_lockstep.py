@@ -80,7 +80,7 @@ def test_soak_every_fault_detected_and_recovered(tmp_path_factory, tmp_path):
     assert not bad, bad
     assert s["unexplained_failsafes"] == []
     assert s["active_at_end"] == []
-    # it flew: 94.7-174.8 m here, the low end a roll excursion at 1.1 h that it recovered
+    # it flew: 94.7-174.4 m here, the low end a roll excursion at 1.1 h that it recovered
     assert 50.0 < s["altitude_range_m"][0] and s["altitude_range_m"][1] < 200.0
     assert s["slack_time_fraction"] < 0.02  # 0.31 % here: the slack fault and wind steps
     assert s["sync_gaps"] == 0 and s["scheduler"]["ticks"] == int(SOAK_HOURS * 3600 * 100)
