@@ -30,6 +30,7 @@ from tools.design.envelope_design import (
     split_lqi_design,
 )
 from tools.design.linearise import linearise
+from tools.design.schedule_builder import schedule_params
 
 
 @pytest.fixture(scope="module")
@@ -79,20 +80,22 @@ def test_decay_noise_and_mirror_symmetry(point):
 
 
 def test_schedule_over_wind_and_pitch_decays(vehicle):
-    """Every layer point decays at >= 0.02 /s; half-way between layers too at 12.5-15
-    m/s. (At 4-8 m/s the half-way decay is 0.003 / 0.006 / -0.004 /s on bat35, a miss
-    the comparison reports: the lateral mode's open-loop decay falls from 0.018 to 0.003
-    /s between 5 and 7.5 deg and each layer's weak lateral authority is tuned to its own
-    pitch.)"""
+    """Every layer point and every pitch half-way between layers decays at >= 0.02 /s,
+    with the firmware's interpolated gains on the plant linearised there. At 4 m/s (where
+    the roll response reverses inside the layers' 5-10 deg) the roll integral is out of
+    every layer, so no blend halves it; at 12.5-15 m/s it is in every layer."""
     s = build_envelope_schedule(vehicle, [4.0, 12.5, 15.0], "lqi-split")
     assert sorted({round(math.degrees(d.pitch), 3) for d in s}) == [5.0, 7.5, 10.0]
     dec = schedule_decays(s, vehicle)
     for w, e in dec.items():
         assert len(e["points"]) == 5  # three layers, two half-way pitches
-        layers = [d for _, d in e["points"][:3]]  # the layers come first
-        assert len(layers) == 3 and min(layers) >= 0.02, (w, e)
-        if w >= 12.5:
-            assert e["decay_per_s"] >= 0.02, (w, e)
+        assert e["decay_per_s"] >= 0.02, (w, e)
+    for d in s:
+        has_roll = "roll" in d.output_names
+        assert has_roll == (d.wind_speed >= 12.5), (d.wind_speed, d.output_names)
+        params = schedule_params([d])
+        ki_roll = [params[f"SCH0_KI{i}_2"] for i in range(3)]
+        assert (max(map(abs, ki_roll)) > 0) == has_roll
 
 
 def test_bad_input(vehicle, point):

@@ -180,6 +180,8 @@ def lqi_gain(ad, bd, c, q, r, qi, dt: float, alpha: float = ALPHA):
         [[np.asarray(q, float), np.zeros((n, m))], [np.zeros((m, n)), np.asarray(qi, float)]]
     )
     rho = math.exp(alpha * dt)
+    if m == 0:  # no integral (a loop left without one): the LQR at the prescribed decay
+        phi, gam, qa = ad, bd, np.asarray(q, float)
     try:
         kk, _, _ = control.dlqr(rho * phi, rho * gam, qa, np.asarray(r, float))
     except Exception as exc:  # noqa: BLE001 - slycot / scipy raise several kinds
@@ -307,6 +309,8 @@ __all__ = [
     "schedule_decays",
     "split_lqi_design",
     "discrete_decay",
+    "roll_integral_check",
+    "roll_static_zero",
     "feedforward_split",
     "lqi_design",
     "lqi_gain",
@@ -375,10 +379,73 @@ SPLIT_PITCHES = (5.0, 7.5, 10.0)
 SPLIT_TENSION_DEV = 0.5
 
 
-def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> list[Design]:
-    """The split design at every (wind, pitch) of ``winds`` x :data:`SPLIT_PITCHES`."""
+#: 1/s: a roll integral is kept at a wind only if the zero of the roll response to the
+#: left-right input (:func:`roll_static_zero`) stays at least this far from the origin at
+#: every pitch the layers span (checked every :data:`ROLL_ZERO_STEP_DEG`), without a change
+#: of sign. A zero at the origin cancels the integrator (no gain makes it decay); a zero
+#: nearer than the issue's 0.02 /s decay holds the integral's pole near it. On bat35 the
+#: zero crosses the origin at 9.2 deg (4 m/s), 7.2 deg (6 m/s) and 5.4 deg (8 m/s), and
+#: is 0.012-0.018 /s at 10 m/s and 5-6 deg: there the half-way decays with a roll integral
+#: were 0.003, 0.006 and -0.004 /s whatever the gains (a joint search over the three
+#: layers' lateral gains, within the noise budget, found no better than 0.003 /s).
+ROLL_ZERO_MIN = 0.02
+#: deg: the pitch step of that check.
+ROLL_ZERO_STEP_DEG = 0.5
+
+
+def roll_static_zero(lin: LinearModel) -> float:
+    """The real part (1/s) of the transmission zero nearest the origin from the aft
+    left-right input to roll, in the lateral motion alone (:func:`mode_transform`): where it
+    crosses zero the steady roll per unit left-right input changes sign (a roll reversal:
+    the sideslip's roll moment outweighs the tethers' at that wind and pitch).
+
+    The zeros are the finite generalised eigenvalues of ([A B; C 0], [I 0; 0 0]).
+    """
+    import scipy.linalg
+
+    t, tu, _, anti = mode_transform(lin.state_names)
+    a = (t @ lin.A @ t.T)[np.ix_(anti, anti)]
+    b = (t @ lin.B @ tu.T)[np.ix_(anti, [2])]
+    c = (lin.C[lin.output_rows(("roll",))] @ t.T)[:, anti]
+    n = a.shape[0]
+    m = np.block([[a, b], [c, np.zeros((1, 1))]])
+    e = scipy.linalg.block_diag(np.eye(n), np.zeros((1, 1)))
+    z = scipy.linalg.eigvals(m, e)
+    z = z[np.isfinite(z)]
+    return float(z[np.argmin(np.abs(z))].real)
+
+
+def roll_integral_check(vehicle, wind: float, altitude: float, pitches) -> dict:
+    """Whether a roll integral can decay at this wind over the pitch range of ``pitches``
+    (deg): {"keep": bool, "zero_min_per_s": smallest |zero|, "at_pitch_deg": where,
+    "reversal_deg": pitch of a sign change (or None)} (see :data:`ROLL_ZERO_MIN`)."""
     from plant_sim.trim import trim
 
+    lo, hi = min(pitches), max(pitches)
+    grid = np.arange(lo, hi + 1e-9, ROLL_ZERO_STEP_DEG)
+    zs = [roll_static_zero(linearise(trim(vehicle, float(wind), altitude, math.radians(p))))
+          for p in grid]  # fmt: skip
+    i = int(np.argmin(np.abs(zs)))
+    rev = None
+    for j in range(len(zs) - 1):
+        if np.sign(zs[j]) != np.sign(zs[j + 1]):  # linear between the grid's pitches
+            rev = float(grid[j] + (grid[j + 1] - grid[j]) * zs[j] / (zs[j] - zs[j + 1]))
+            break
+    return {"keep": bool(rev is None and abs(zs[i]) >= ROLL_ZERO_MIN),
+            "zero_min_per_s": float(abs(zs[i])), "at_pitch_deg": float(grid[i]),
+            "reversal_deg": rev}  # fmt: skip
+
+
+def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> list[Design]:
+    """The split design at every (wind, pitch) of ``winds`` x :data:`SPLIT_PITCHES`; the
+    roll integral left out of every layer at a wind where :func:`roll_integral_check` finds
+    the roll response reversing or its zero too near the origin (the same at every layer,
+    so the firmware's blend between layers never halves a roll integral)."""
+    import logging
+
+    from plant_sim.trim import trim
+
+    log = logging.getLogger("schedule")
     grid = {}
     for w in winds:
         args = dict(point_tuning(float(w)))
@@ -386,12 +453,25 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
         if design == "lqi-split-ff":
             args["wind_ff"] = WIND_FF
             args["tension_dev"] = SPLIT_TENSION_DEV
+        roll = roll_integral_check(vehicle, float(w), altitude, SPLIT_PITCHES)
+        if not roll["keep"]:
+            args["roll_integral"] = False
+            where = (f"reverses at {roll['reversal_deg']:.1f} deg" if roll["reversal_deg"]
+                     is not None else f"zero at {roll['zero_min_per_s']:.4f} /s at "
+                     f"{roll['at_pitch_deg']:g} deg")  # fmt: skip
+            log.warning("%g m/s: roll integral left out of the split design (the roll "
+                        "response to the left-right input %s); roll held by state feedback",
+                        w, where)  # fmt: skip
         args.update(kw)
         first = {}
         for pd in SPLIT_PITCHES:
             tr = trim(vehicle, float(w), altitude, math.radians(pd))
             lin = linearise(tr)
-            first[pd] = (tr, lin, split_lqi_design(tr, dt=dt, lin=lin, **args))
+            d = split_lqi_design(tr, dt=dt, lin=lin, **args)
+            d.extra["roll_check"] = roll
+            if not roll["keep"]:
+                d.extra["roll_left_out"] = dict(roll)
+            first[pd] = (tr, lin, d)
         # Each layer keeps its own budget scales. Giving every layer of a wind the largest
         # (r_scales) was tried: half-way decays at 4-8 m/s fell further (to -0.02 /s), as
         # the lateral mode's open-loop decay moves from 0.018 /s at 5 deg to 0.003 /s at
@@ -546,6 +626,7 @@ def split_lqi_design(
     tension_dev: float | None = None,
     wind_ff: float = 0.0,
     r_scales: dict | None = None,
+    roll_integral: bool = True,
     dt: float = DEFAULT_DT,
     lin: LinearModel | None = None,
 ) -> Design:
@@ -567,6 +648,10 @@ def split_lqi_design(
       tried and decays worse half-way between them; see :func:`_split_schedule`).
     * ``wind_ff`` in [0, 1]: the anemometer feed-forward fraction CTL_WIND_FF the firmware
       flies with (:func:`firmware.controller.wind_feedforward_gain`); stored in ``extra``.
+    * ``roll_integral`` False: the lateral loop is a state feedback alone (roll held level
+      by its stiffness, no roll set-point), the design's outputs altitude and pitch: where
+      the roll response to the left-right input reverses (:func:`roll_static_zero`), a roll
+      integral cannot decay.
 
     Returns
     -------
@@ -576,7 +661,7 @@ def split_lqi_design(
     lin = linearise(trim) if lin is None else lin
     if not 0.0 <= wind_ff <= 1.0:
         raise DesignError(f"wind_ff: expected a fraction 0..1, got {wind_ff}")
-    outputs = OUTPUTS3
+    outputs = OUTPUTS3 if roll_integral else OUTPUTS3[:2]
     rows = lin.output_rows(outputs)
     a, b, c = lin.A, lin.B, lin.C[rows]
     check_stabilisable(a, b)
@@ -608,9 +693,9 @@ def split_lqi_design(
         j = int(np.argmax(np.abs(t[i])))
         names_z[i] = lin.state_names[j] if np.count_nonzero(t[i]) == 1 else ""
     parts = {"sym": (sym, [0, 1], [0, 1], alpha, noise_budget),
-             "anti": (anti, [2], [2], lateral_alpha,
+             "anti": (anti, [2], [2] if roll_integral else [], lateral_alpha,
                       noise_budget if lateral_budget is None else lateral_budget)}  # fmt: skip
-    n, k_in, m = ad.shape[0], 3, 3
+    n, k_in, m = ad.shape[0], 3, len(outputs)
     kxz, kxiz = np.zeros((k_in, n)), np.zeros((k_in, m))
     info = {}
     for key, (si, ui, yi, al, budget) in parts.items():
@@ -727,8 +812,11 @@ def schedule_decays(designs, vehicle=None) -> dict[float, dict]:
                 tr = trim(veh, w, d0.altitude, math.radians(mid))
                 lin = linearise(tr)
                 ad, bd = discretise(lin, d0.dt)
-                c = lin.C[lin.output_rows(OUTPUTS3)]
-                phi, _ = augmented_discrete(ad, bd, c, k, kp, ki, d0.dt)
+                # An output whose integral acts nowhere (roll left out: a zero column) is
+                # not in the loop, as in the firmware: its integrator is no closed-loop mode.
+                used = [j for j in range(len(OUTPUTS3)) if np.any(ki[:, j] != 0.0)]
+                c = lin.C[lin.output_rows(tuple(OUTPUTS3[j] for j in used))]
+                phi, _ = augmented_discrete(ad, bd, c, k, kp[:, used], ki[:, used], d0.dt)
                 dec = -float(np.log(np.max(np.abs(np.linalg.eigvals(phi))))) / d0.dt
                 out[w]["points"].append((mid, dec))
     for e in out.values():
