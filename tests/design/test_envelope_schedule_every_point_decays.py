@@ -75,3 +75,28 @@ def test_compare_designs_bad_input_one_line_exit_2(argv, words, tmp_path, capsys
     rc = cli.main(["compare-designs", "--out", str(tmp_path), *argv])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and words in err and len(err.splitlines()) == 1
+
+
+def test_split_schedule_decays_between_winds_and_pitches():
+    """``lqi-split`` over the whole envelope: half-way between its winds, at its layers'
+    pitches and half-way between them, the gains the firmware interpolates (from the
+    ``SCH<p>_*`` parameters) decay at >= 0.02 /s on the plant linearised there; an output
+    whose integral column is zero everywhere there (roll left out) is not in the loop."""
+    from tools.design.envelope_design import OUTPUTS3, SPLIT_PITCHES
+
+    veh = load_vehicle()
+    designs = build_envelope_schedule(veh, DEFAULT_WINDS, "lqi-split")
+    sched = GainSchedule(schedule_params(designs))
+    pitches = sorted(set(SPLIT_PITCHES) | {0.5 * (a + b) for a, b in
+                                          zip(SPLIT_PITCHES[:-1], SPLIT_PITCHES[1:])})  # fmt: skip
+    for w0, w1 in zip(DEFAULT_WINDS[:-1], DEFAULT_WINDS[1:], strict=True):
+        w = 0.5 * (w0 + w1)
+        for pd in pitches:
+            k, kp, ki, _ = sched.at(w, math.radians(pd))
+            lin = linearise(trim(veh, w, 150.0, math.radians(pd)))
+            ad, bd = discretise(lin, designs[0].dt)
+            used = [j for j in range(3) if np.any(ki[:, j] != 0.0)]
+            c = lin.C[lin.output_rows(tuple(OUTPUTS3[j] for j in used))]
+            cont, disc = _decays(lin.A, lin.B, c, ad, bd, k, kp[:, used], ki[:, used],
+                                 designs[0].dt)  # fmt: skip
+            assert min(cont, disc) >= MIN_DECAY, (w, pd, cont, disc)

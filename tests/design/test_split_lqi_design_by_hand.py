@@ -83,8 +83,9 @@ def test_schedule_over_wind_and_pitch_decays(vehicle):
     """Every layer point and every pitch half-way between layers decays at >= 0.02 /s,
     with the firmware's interpolated gains on the plant linearised there. At 4 m/s (where
     the roll response reverses inside the layers' 5-10 deg) the roll integral is out of
-    every layer, so no blend halves it; at 12.5-15 m/s it is in every layer."""
-    s = build_envelope_schedule(vehicle, [4.0, 12.5, 15.0], "lqi-split")
+    every layer, so no blend halves it; at 15 m/s too, since blended in from 4 m/s it
+    would not decay half-way; at 17.5 m/s it is in every layer."""
+    s = build_envelope_schedule(vehicle, [4.0, 15.0, 17.5], "lqi-split")
     assert sorted({round(math.degrees(d.pitch), 3) for d in s}) == [5.0, 7.5, 10.0]
     dec = schedule_decays(s, vehicle)
     for w, e in dec.items():
@@ -92,7 +93,7 @@ def test_schedule_over_wind_and_pitch_decays(vehicle):
         assert e["decay_per_s"] >= 0.02, (w, e)
     for d in s:
         has_roll = "roll" in d.output_names
-        assert has_roll == (d.wind_speed >= 12.5), (d.wind_speed, d.output_names)
+        assert has_roll == (d.wind_speed >= 17.5), (d.wind_speed, d.output_names)
         params = schedule_params([d])
         ki_roll = [params[f"SCH0_KI{i}_2"] for i in range(3)]
         assert (max(map(abs, ki_roll)) > 0) == has_roll

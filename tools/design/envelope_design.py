@@ -436,6 +436,36 @@ def roll_integral_check(vehicle, wind: float, altitude: float, pitches) -> dict:
             "reversal_deg": rev}  # fmt: skip
 
 
+#: 1/s: the slowest decay tolerated half-way between a wind without the roll integral and
+#: the next one with it (the issue's 0.02 /s). Half-way the firmware holds half the roll
+#: integral: on bat35 it decays at 0.014 /s at 11.25 m/s and 0.0198 /s at 13.75 m/s, so
+#: the integral comes in at 15 m/s (0.024 /s at 16.25 m/s).
+ROLL_BLEND_MIN_DECAY = 0.02
+
+
+def _blend_decay(vehicle, designs, wind: float, altitude: float, dt: float) -> float:
+    """The slowest decay (1/s) at ``wind`` over the layers' pitches and the half-way
+    pitches, of the gains the firmware interpolates there from ``designs``."""
+    from firmware.gain_schedule import GainSchedule
+    from plant_sim.trim import trim
+    from tools.design.control_design import augmented_discrete
+    from tools.design.schedule_builder import schedule_params
+
+    sched = GainSchedule(schedule_params(list(designs)))
+    pitches = list(SPLIT_PITCHES) + [0.5 * (a + b) for a, b in zip(SPLIT_PITCHES[:-1],
+                                                                    SPLIT_PITCHES[1:])]  # fmt: skip
+    worst = math.inf
+    for pd in pitches:
+        k, kp, ki, _ = sched.at(wind, math.radians(pd))
+        lin = linearise(trim(vehicle, wind, altitude, math.radians(pd)))
+        ad, bd = discretise(lin, dt)
+        used = [j for j in range(len(OUTPUTS3)) if np.any(ki[:, j] != 0.0)]
+        c = lin.C[lin.output_rows(tuple(OUTPUTS3[j] for j in used))]
+        phi, _ = augmented_discrete(ad, bd, c, k, kp[:, used], ki[:, used], dt)
+        worst = min(worst, -float(np.log(np.max(np.abs(np.linalg.eigvals(phi))))) / dt)
+    return worst
+
+
 def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> list[Design]:
     """The split design at every (wind, pitch) of ``winds`` x :data:`SPLIT_PITCHES`; the
     roll integral left out of every layer at a wind where :func:`roll_integral_check` finds
@@ -447,20 +477,39 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
 
     log = logging.getLogger("schedule")
     grid = {}
-    for w in winds:
+    winds = [float(w) for w in winds]
+    for iw, w in enumerate(winds):
         args = dict(point_tuning(float(w)))
         args.update(split_tuning(float(w)))
         if design == "lqi-split-ff":
             args["wind_ff"] = WIND_FF
             args["tension_dev"] = SPLIT_TENSION_DEV
-        roll = roll_integral_check(vehicle, float(w), altitude, SPLIT_PITCHES)
+        roll = roll_integral_check(vehicle, w, altitude, SPLIT_PITCHES)
+        if roll["keep"] and iw > 0 and not grid[(SPLIT_PITCHES[0], winds[iw - 1])].extra[
+                "roll_check"]["keep"]:  # fmt: skip
+            # The firmware blends the roll integral in from the wind below, where it is out:
+            # half-way, half the integral against a zero still near the origin. Keep it
+            # here only if that blend decays (else it comes in one wind later).
+            trial = {pd: split_lqi_design(trim(vehicle, w, altitude, math.radians(pd)), dt=dt,
+                                          **args) for pd in SPLIT_PITCHES}  # fmt: skip
+            lower = [grid[(pd, winds[iw - 1])] for pd in SPLIT_PITCHES]
+            mid = 0.5 * (winds[iw - 1] + w)
+            dec = _blend_decay(vehicle, lower + list(trial.values()), mid, altitude, dt)
+            if dec < ROLL_BLEND_MIN_DECAY:
+                roll = dict(roll, keep=False, blend_decay_per_s=dec, blend_wind_mps=mid)
         if not roll["keep"]:
             args["roll_integral"] = False
-            where = (f"reverses at {roll['reversal_deg']:.1f} deg" if roll["reversal_deg"]
-                     is not None else f"zero at {roll['zero_min_per_s']:.4f} /s at "
-                     f"{roll['at_pitch_deg']:g} deg")  # fmt: skip
-            log.warning("%g m/s: roll integral left out of the split design (the roll "
-                        "response to the left-right input %s); roll held by state feedback",
+            if "blend_decay_per_s" in roll:
+                where = (f"the roll integral blended in from {winds[iw - 1]:g} m/s decays at "
+                         f"{roll['blend_decay_per_s']:.4f} /s at {roll['blend_wind_mps']:g} m/s")
+            elif roll["reversal_deg"] is not None:
+                where = (f"the roll response to the left-right input reverses at "
+                         f"{roll['reversal_deg']:.1f} deg")
+            else:
+                where = (f"the roll response's zero is at {roll['zero_min_per_s']:.4f} /s at "
+                         f"{roll['at_pitch_deg']:g} deg")
+            log.warning("%g m/s: roll integral left out of the split design (%s); roll "
+                        "held level by state feedback",
                         w, where)  # fmt: skip
         args.update(kw)
         first = {}
