@@ -621,9 +621,10 @@ def run(args) -> int:
         log.warning("schedule plot skipped: %s", exc)
         schedule = [d]
     params = schedule_params(schedule if args.schedule else [d])
-    params["CTL_ENABLE_ROLL"] = (
-        1.0 if "roll" in (d.output_names if args.design != "paper" else outputs) else 0.0
-    )
+    # roll on where any point of the schedule controls it (the split designs leave it out
+    # at some winds only: the zero columns there say so)
+    designs = schedule if args.schedule else [d]
+    params["CTL_ENABLE_ROLL"] = 1.0 if any("roll" in x.output_names for x in designs) else 0.0
     if d.extra.get("wind_ff"):  # lqi-split-ff: the anemometer feed-forward it was made for
         params["CTL_WIND_FF"] = float(d.extra["wind_ff"])
     write_parm(
