@@ -533,16 +533,17 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
 
 
 def split_tuning(wind: float) -> dict:
-    """The split design's numbers at one wind (m/s) beyond :func:`point_tuning`'s (none
-    yet: the longitudinal alpha and the integral weights are point_tuning's)."""
-    return {}
+    """The split design's numbers at one wind (m/s), over :func:`point_tuning`'s: the
+    longitudinal alpha and the integral weights of :data:`SPLIT_TUNING`."""
+    return point_tuning(wind, SPLIT_TUNING)
 
 
-def point_tuning(wind: float) -> dict:
+def point_tuning(wind: float, table: dict | None = None) -> dict:
     """The LQ servo's numbers at one wind speed (m/s): the degree of stability and the
-    integral weights (see :data:`TUNING`; linear in wind between its rows)."""
-    ws = np.array(sorted(TUNING))
-    col = [np.interp(wind, ws, [TUNING[w][j] for w in ws]) for j in range(3)]
+    integral weights (``table``, default :data:`TUNING`; linear in wind between its rows)."""
+    table = TUNING if table is None else table
+    ws = np.array(sorted(table))
+    col = [np.interp(wind, ws, [table[w][j] for w in ws]) for j in range(3)]
     scale = {"altitude": col[1], "pitch": col[2], "roll": 1.0}
     return {"alpha": float(col[0]),
             "integral_max": {k: float(v * scale[k]) for k, v in INTEGRAL_MAX.items()}}  # fmt: skip
@@ -566,6 +567,30 @@ TUNING = {
     20.0: (0.07, 0.3, 0.4),
     22.5: (0.08, 0.3, 0.4),
     25.0: (0.08, 0.3, 0.4),
+}
+
+#: :data:`TUNING`'s columns for ``lqi-split`` on bat35, found with ``lta paper``'s step test on
+#: the nonlinear plant (the firmware's discrete loop, the schedule's pitch layers), one wind
+#: at a time over alpha x (1, 1.3, 1.7), the altitude integral scale x (0.5, 1, 2) and the
+#: pitch one x (0.5, 1, 2) (x 0.25 and 0.12 added at 4 m/s), the least change from
+#: :data:`TUNING` that meets every target (the rows at 8-12.5 and 22.5 m/s already did):
+#:
+#: * 4-6 m/s: a stronger altitude integral (altitude settling 45 -> 33 s) and pitch integral
+#:   (the pitch recovery from the wind step 47 -> 19 s at 4 m/s, 44 -> 39 s at 6 m/s);
+#: * 15-20 m/s: alpha x 1.3 with a weaker altitude integral (pitch overshoot 10-14 % ->
+#:   6-7 %: the altitude integral's pull during the pitch-up was the overshoot);
+#: * 25 m/s: alpha x 1.3 (altitude overshoot 10.5 -> 8.3 %).
+SPLIT_TUNING = {
+    4.0: (0.03, 0.5, 0.12),
+    6.0: (0.03, 0.5, 0.5),
+    8.0: (0.04, 0.8, 1.0),
+    10.0: (0.04, 0.6, 0.6),
+    12.5: (0.04, 0.5, 0.4),
+    15.0: (0.065, 0.8, 0.35),
+    17.5: (0.078, 0.7, 0.4),
+    20.0: (0.091, 0.6, 0.4),
+    22.5: (0.08, 0.3, 0.4),
+    25.0: (0.104, 0.3, 0.4),
 }
 
 
