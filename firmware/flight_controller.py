@@ -307,6 +307,9 @@ class FlightController:
             )
         if abs(rol) > math.radians(p["ENV_ROLL_MAX"]):
             return f"roll {math.degrees(rol):.1f} deg beyond +-{p['ENV_ROLL_MAX']:g} deg"
+        if roll is not None and abs(roll) > ROLL_LEVEL_TOL and not p["CTL_ENABLE_ROLL"]:
+            return (f"roll {math.degrees(roll):.1f} deg: roll set-points are off "
+                    "(CTL_ENABLE_ROLL 0); only 0 is accepted")  # fmt: skip
         if roll is not None and abs(roll) > ROLL_LEVEL_TOL and not self.roll_controlled():
             # Before the first anemometer frame the gains in force are the lowest point's.
             wind = self.schedule.wind[0] if self.wind_f is None else self.wind_f

@@ -3,8 +3,7 @@ measured wind.
 
 Each schedule point p (``SCH<p>_*`` parameters, made offline by ``lta design``) holds the
 wind speed, the discrete LQR gain K (3x18), the PI gains Kp and Ki (3x3: altitude, pitch,
-roll; a two-output design leaves the roll column zero; ``CTL_ENABLE_ROLL`` 0 zeroes it at
-every point) and the trim state x0 (18). Between
+roll; a two-output design leaves the roll column zero) and the trim state x0 (18). Between
 points every entry is interpolated linearly in wind speed; outside the table the nearest
 point is used (the envelope failsafe acts beyond it).
 
@@ -19,7 +18,6 @@ from __future__ import annotations
 import numpy as np
 
 from .parameters import N_OUT, N_STATE, N_WINCH, schedule_names
-from .state_layout import ROLL
 
 
 class GainSchedule:
@@ -31,10 +29,6 @@ class GainSchedule:
         n = int(params["SCH_COUNT"])
         if n < 1:
             raise ValueError("SCH_COUNT is 0: load a gains.parm made by `lta design` first")
-        try:  # CTL_ENABLE_ROLL 0: roll is a controlled output at no point
-            roll_on = int(params["CTL_ENABLE_ROLL"]) != 0
-        except KeyError:
-            roll_on = True
         pts = []
         for p in range(n):
             names = schedule_names(p)
@@ -52,9 +46,6 @@ class GainSchedule:
                     pitch,
                 )
             )
-            if not roll_on:
-                pts[-1][2][:, ROLL] = 0.0
-                pts[-1][3][:, ROLL] = 0.0
         pitches = sorted(set(t[5] for t in pts))
         self.pitch = np.radians(np.array(pitches))  # rad, the layers' pitch set-points
         self.layers = []

@@ -71,7 +71,9 @@ def _base_definitions() -> list[ParamDef]:
     return [
         d("SCHED_LOOP_RATE", 100, 10, 400, "Hz", "control loop rate", integer=True),
         d("SCHED_DEBUG", 0, 0, 1, "", "log scheduler overruns as they happen", integer=True),
-        d("CTL_ENABLE_ROLL", 1, 0, 1, "", "roll as a third controlled output", integer=True),
+        # 0 refuses any roll set-point but level; the gains stay as designed (zeroing their roll
+        # columns would take part of the roll state feedback out of an LQ servo's split Kd).
+        d("CTL_ENABLE_ROLL", 1, 0, 1, "", "accept roll set-points other than level", integer=True),
         d("CTL_ALT_RAMP", 0.5, 0.01, 5.0, "m/s", "altitude set-point ramp rate"),
         d("CTL_ATT_RAMP", 0.5, 0.01, 10.0, "deg/s", "pitch and roll set-point ramp rate"),
         d("CTL_AW_GAIN", 2.0, 0.0, 100.0, "1/s", "anti-windup back-calculation gain"),

@@ -65,3 +65,17 @@ def test_before_any_wind_the_lowest_point_is_named(fc):
     assert fc.wind_f is None and not fc.roll_controlled()
     why = fc.set_target(150.0, math.radians(5.0), math.radians(3.0))
     assert why is not None and "at 4.0 m/s" in why
+
+
+def test_enable_roll_zero_refuses_roll_and_keeps_the_gains(fc):
+    """CTL_ENABLE_ROLL 0 refuses a roll set-point even where roll is controlled, with the
+    parameter named; the gains in force are untouched (their roll columns too)."""
+    _at(fc, 12.5)
+    ki_before = fc.ctl.Ki.copy()
+    fc.p.set("CTL_ENABLE_ROLL", 0)
+    why = fc.set_target(150.0, math.radians(5.0), math.radians(3.0))
+    assert why is not None and "CTL_ENABLE_ROLL 0" in why
+    assert fc.target is None
+    np.testing.assert_array_equal(fc.ctl.Ki, ki_before)
+    assert np.abs(fc.ctl.Ki[:, 2]).max() > 0
+    assert fc.set_target(150.0, math.radians(5.0), 0.0) is None
