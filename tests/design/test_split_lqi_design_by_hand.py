@@ -84,8 +84,10 @@ def test_schedule_over_wind_and_pitch_decays(vehicle):
     with the firmware's interpolated gains on the plant linearised there. At 4 m/s (where
     the roll response reverses inside the layers' 5-10 deg) the roll integral is out of
     every layer, so no blend halves it; at 15 m/s too, since blended in from 4 m/s it
-    would not decay half-way; at 17.5 m/s it is in every layer."""
-    s = build_envelope_schedule(vehicle, [4.0, 15.0, 17.5], "lqi-split")
+    would not decay half-way; at 17.5 m/s (``roll_out_from`` moved up, so that the rule
+    of the high winds does not decide) it is in every layer; with the default it is out
+    from 17.5 m/s, as in the paper's schedule."""
+    s = build_envelope_schedule(vehicle, [4.0, 15.0, 17.5], "lqi-split", roll_out_from=30.0)
     assert sorted({round(math.degrees(d.pitch), 3) for d in s}) == [5.0, 7.5, 10.0]
     dec = schedule_decays(s, vehicle)
     for w, e in dec.items():
@@ -97,6 +99,9 @@ def test_schedule_over_wind_and_pitch_decays(vehicle):
         params = schedule_params([d])
         ki_roll = [params[f"SCH0_KI{i}_2"] for i in range(3)]
         assert (max(map(abs, ki_roll)) > 0) == has_roll
+    default = build_envelope_schedule(vehicle, [17.5], "lqi-split")
+    assert all("roll" not in d.output_names for d in default)
+    assert all(d.extra["roll_left_out"]["wind_from_mps"] == 17.5 for d in default)
 
 
 def test_bad_input(vehicle, point):

@@ -470,12 +470,17 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
     """The split design at every (wind, pitch) of ``winds`` x :data:`SPLIT_PITCHES`; the
     roll integral left out of every layer at a wind where :func:`roll_integral_check` finds
     the roll response reversing or its zero too near the origin (the same at every layer,
-    so the firmware's blend between layers never halves a roll integral)."""
+    so the firmware's blend between layers never halves a roll integral), where blending
+    it in from the wind below would not decay, and from ``kw["roll_out_from"]`` (default
+    :data:`tools.design.schedule_builder.ROLL_OUT_FROM`, 17.5 m/s) on."""
     import logging
 
     from plant_sim.trim import trim
 
+    from tools.design.schedule_builder import ROLL_OUT_FROM
+
     log = logging.getLogger("schedule")
+    roll_out_from = float(kw.pop("roll_out_from", ROLL_OUT_FROM))
     grid = {}
     winds = [float(w) for w in winds]
     for iw, w in enumerate(winds):
@@ -485,7 +490,13 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
             args["wind_ff"] = WIND_FF
             args["tension_dev"] = SPLIT_TENSION_DEV
         roll = roll_integral_check(vehicle, w, altitude, SPLIT_PITCHES)
-        if roll["keep"] and iw > 0 and not grid[(SPLIT_PITCHES[0], winds[iw - 1])].extra[
+        if w >= roll_out_from:
+            # As the paper's schedule (ROLL_OUT_FROM's drive-stall losses), and flown: with
+            # the roll integral at 17.5-25 m/s, scale-1 Dryden, seeds 1-2, 10 min, the
+            # shroud rolled to 21 / 35 deg (17.5 / 25 m/s, seed 1) and rolled over (25 m/s,
+            # seed 2); without it 14 / 18 deg and no roll-over.
+            roll = dict(roll, keep=False, wind_from_mps=roll_out_from)
+        elif roll["keep"] and iw > 0 and not grid[(SPLIT_PITCHES[0], winds[iw - 1])].extra[
                 "roll_check"]["keep"]:  # fmt: skip
             # The firmware blends the roll integral in from the wind below, where it is out:
             # half-way, half the integral against a zero still near the origin. Keep it
@@ -499,7 +510,9 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
                 roll = dict(roll, keep=False, blend_decay_per_s=dec, blend_wind_mps=mid)
         if not roll["keep"]:
             args["roll_integral"] = False
-            if "blend_decay_per_s" in roll:
+            if "wind_from_mps" in roll:
+                where = f"left out from {roll['wind_from_mps']:g} m/s on, as the paper's schedule"
+            elif "blend_decay_per_s" in roll:
                 where = (f"the roll integral blended in from {winds[iw - 1]:g} m/s decays at "
                          f"{roll['blend_decay_per_s']:.4f} /s at {roll['blend_wind_mps']:g} m/s")
             elif roll["reversal_deg"] is not None:
