@@ -88,6 +88,12 @@ FRAME_SOURCE = {
 CLEAR_RETRY_US = 500_000  # a drive's error is cleared at most every 0.5 s
 TURNTABLE_RATE_HZ = 10.0  # the base turns at a few deg/s: 10 Hz is plenty
 GC_RATE_HZ = 1.0  # the loop's garbage collection: a slow slot, as a firmware's idle task
+#: One row of ``firmware_log.csv`` in one formatting operation: exactly the bytes
+#: ``csv.writer`` wrote for the row of ``f"{v:.4f}"``-style strings and the mode and armed
+#: integers (no field needs quoting; the writer's line end is "\r\n").
+LOG_ROW = (
+    "%.3f,%d,%d,%.4f,%.6f,%.6f,%.4f,%.6f,%.6f,%.5f,%.5f,%.5f,%.3f,%.4f,%.4f,%.4f\r\n"
+)
 
 
 @dataclass
@@ -793,22 +799,13 @@ class FlightController:
             self.log_file.flush()  # a killed process leaves its log up to the last second
         sp = self.setpoint or (math.nan,) * 3
         h, th, ph = self.measured_outputs()
-        self.log_writer.writerow(
-            [
-                f"{now_us * 1e-6:.3f}",
-                self.mode,
-                int(self.armed),
-                f"{sp[0]:.4f}",
-                f"{sp[1]:.6f}",
-                f"{sp[2]:.6f}",
-                f"{h:.4f}",
-                f"{th:.6f}",
-                f"{ph:.6f}",
-                *(f"{c:.5f}" for c in self.commands.tolist()),
-                f"{self.wind_f or 0.0:.3f}",
-                *(f"{v:.4f}" for v in self.x_est[LINE_LENGTHS].tolist()),
-            ]
-        )
+        self.log_file.write(
+            LOG_ROW
+            % (
+                now_us * 1e-6, self.mode, int(self.armed), sp[0], sp[1], sp[2], h, th, ph,
+                *self.commands.tolist(), self.wind_f or 0.0, *self.x_est[LINE_LENGTHS].tolist(),
+            )
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ loops
     def run_lockstep(self, stop=lambda: False, idle_timeout_s: float | None = None) -> None:

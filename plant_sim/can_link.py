@@ -87,8 +87,11 @@ class PlantCodec:
     """Encode and decode the DBC's frames (the codecs compiled from the DBC at load by
     :mod:`firmware.can.codegen`, byte for byte cantools'; saturating ranges)."""
 
-    def __init__(self, path: str | Path | None = None):
+    def __init__(self, path: str | Path | None = None, frame_type=None):
         path = Path(path) if path else DEFAULT_DBC
+        # The frames built: can.Message, or a transport's own light frame type taking
+        # (arbitration_id, is_extended_id, dlc, data) (the in-process bus's).
+        self.frame_type = frame_type
         try:
             self.db = cantools.database.load_file(str(path))
         except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
@@ -134,6 +137,8 @@ class PlantCodec:
             data = mc.pack_saturated(*values)
         except ValueError as exc:
             raise PlantCanError(str(exc)) from None
+        if self.frame_type is not None:
+            return self.frame_type(mc.frame_id, mc.is_extended, len(data), data)
         return can.Message(arbitration_id=mc.frame_id, is_extended_id=mc.is_extended, data=data)
 
     def decode(self, msg: can.Message):

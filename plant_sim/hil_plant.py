@@ -314,8 +314,10 @@ class PlantNode:
         dbc: str | None = None,
         lockstep: bool = True,
         truth_every: int = 1,
+        frame_type=None,
     ):
-        self.codec = PlantCodec(dbc)
+        # frame_type: the frames' type, can.Message by default (PlantCodec)
+        self.codec = PlantCodec(dbc, frame_type=frame_type)
         self.truth_every = max(1, int(truth_every))  # a row every N periods (long soaks)
         self.lockstep = lockstep  # real time: commands come at the firmware's own pace
         self.plant = HilPlant(scenario, cmd_latency=cmd_latency)
@@ -435,14 +437,15 @@ class PlantNode:
         self._record_gap(k)
         tension = p.advance()
         if self.rows is not None and k % self.truth_every == 0:
-            self.rows.writerow(
-                [
-                    f"{k * self.sc.control_period:.3f}",
-                    *map(repr, x_prev.tolist()),
-                    *(f"{v:.6g}" for v in tension.tolist()),
-                    *(f"{v:.6g}" for v in p.ucmd.tolist()),
-                    f"{p.wind[k * self.sc.steps_per_period, 0]:.6g}",
-                ]
+            self._file.write(
+                TRUTH_ROW
+                % (
+                    k * self.sc.control_period,
+                    *x_prev.tolist(),
+                    *tension.tolist(),
+                    *p.ucmd.tolist(),
+                    p.wind[k * self.sc.steps_per_period, 0],
+                )
             )
             if k % int(round(self.sc.control_rate)) == 0:
                 self._file.flush()  # a killed plant leaves its rows up to the last second
@@ -486,6 +489,11 @@ TRUTH_COLUMNS = [
     "ucmd_aft_port",
     "wind_mean_ref",
 ]
+#: One row of ``truth.csv``, formatted in one operation: exactly what ``csv.writer`` wrote
+#: for the row of strings ``f"{t:.3f}"``, ``repr`` of each state, ``f"{v:.6g}"`` of the
+#: tensions, commands and wind (no field of these needs quoting; the writer's line end is
+#: "\r\n"); ``%r`` is ``repr`` and ``%.6g`` is ``format(v, ".6g")`` for a float.
+TRUTH_ROW = "%.3f," + "%r," * len(STATE_NAMES) + ",".join(["%.6g"] * 7) + "\r\n"
 
 
 def run(

@@ -299,7 +299,10 @@ class CanCodec:
     saturated here: saturation is the sender's (the sensor model's) job.
     """
 
-    def __init__(self, db: Database | str | Path | None = None):
+    def __init__(self, db: Database | str | Path | None = None, frame_type=None):
+        # The frames built: can.Message, or a transport's own light frame type taking
+        # (arbitration_id, is_extended_id, dlc, data) (the in-process bus's).
+        self._frame_type = frame_type
         if db is None:
             db = _default_database()
         elif not isinstance(db, Database):
@@ -404,8 +407,9 @@ class CanCodec:
             raise CanDatabaseError(f"{name}: cannot encode: {exc}") from None
         return self._message(mc, data)
 
-    @staticmethod
-    def _message(mc: MessageCodec, data: bytes) -> can.Message:
+    def _message(self, mc: MessageCodec, data: bytes) -> can.Message:
+        if self._frame_type is not None:
+            return self._frame_type(mc.frame_id, mc.is_extended, mc.length, data)
         return can.Message(
             arbitration_id=mc.frame_id,
             is_extended_id=mc.is_extended,

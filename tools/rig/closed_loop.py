@@ -15,11 +15,12 @@ from pathlib import Path
 
 import can
 
+from firmware.can.database import CanCodec
 from firmware.flight_controller import FlightController
 from firmware.parameters import ParamStore
 from plant_sim.hil_plant import PlantNode
 from plant_sim.scenario import Scenario
-from tools.rig.inproc_bus import InProcessBus
+from tools.rig.inproc_bus import Frame, InProcessBus
 
 _channels = itertools.count()
 
@@ -59,11 +60,16 @@ def run_in_process(
     ``attach(fc)``, if given, is called with the flight controller before the run.
     ``log_rate`` (Hz), if given, thins both CSV logs (``truth.csv``, ``firmware_log.csv``)
     to that rate, for runs of hours. ``bus`` is the transport: ``"inproc"`` (the
-    in-process bus, default) or ``"virtual"`` (python-can's virtual interface, the
-    baseline ``lta bench loop`` measures it against; the same trajectory).
+    in-process bus with its light frames, :class:`tools.rig.inproc_bus.Frame`, default),
+    ``"inproc-message"`` (the same bus carrying ``can.Message`` frames, as before the
+    light frames) or ``"virtual"`` (python-can's virtual interface); the last two are the
+    baselines ``lta bench loop`` measures it against, with the same trajectory.
     """
     channel = f"lta-inproc-{next(_channels)}"
+    frame_type = None  # can.Message
     if bus == "inproc":
+        make, frame_type = InProcessBus, Frame
+    elif bus == "inproc-message":
         make = InProcessBus
     elif bus == "virtual":
 
@@ -71,17 +77,20 @@ def run_in_process(
             return can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
 
     else:
-        raise ValueError(f"bus {bus!r}: expected 'inproc' or 'virtual'")
+        raise ValueError(f"bus {bus!r}: expected 'inproc', 'inproc-message' or 'virtual'")
     plant_bus = make(channel)
     fw_bus = make(channel)
     third = None
     if on_period is not None and tap_bus:
         third = make(channel)
     every = 1 if log_rate is None else max(1, int(round(scenario.control_rate / log_rate)))
-    node = PlantNode(scenario, out_dir, cmd_latency=cmd_latency, truth_every=every)
+    node = PlantNode(
+        scenario, out_dir, cmd_latency=cmd_latency, truth_every=every, frame_type=frame_type
+    )
     fc = FlightController(
         firmware_params(params, scenario.control_rate),
         fw_bus,
+        codec=CanCodec(frame_type=frame_type),
         log_dir=out_dir,
         mission=mission_of(scenario),
         autostart=autostart,

@@ -7,6 +7,14 @@ tell it from ``virtual``: same ``send``/``recv``, frames in send order, a client
 receives its own) but passes each frame by reference into a plain deque per receiver.
 Receivers must not mutate a received frame (nothing in this project does: decoding only
 reads it). ``recv`` never waits: with one thread, nothing could arrive while it did.
+
+:class:`Frame` is the bus's light frame: the attributes of ``can.Message`` that the
+firmware and the plant read and write (id, extended flag, DLC, data, the error / remote /
+FD flags, timestamp, channel), in slots, built in a fraction of a ``can.Message``'s time.
+The in-process loop has both codecs build their frames as ``Frame`` (``frame_type``); the
+bus carries ``can.Message`` objects all the same (a test's junk frames, a tap's), and
+every transport between processes (the hubs, SocketCAN) is python-can's, with its
+``can.Message``. :func:`to_message` turns a frame into the ``can.Message`` it stands for.
 """
 
 from __future__ import annotations
@@ -15,6 +23,52 @@ import collections
 import time
 
 import can
+
+
+class Frame:
+    """A classic CAN data frame of the in-process bus (see the module docstring).
+
+    ``Frame(arbitration_id, is_extended_id, dlc, data)``; ``data`` is the payload as
+    ``bytes`` (read only by the receivers). The error, remote and FD flags are always
+    False: such frames, when a test sends them, are ``can.Message`` objects.
+    """
+
+    __slots__ = ("arbitration_id", "is_extended_id", "dlc", "data", "timestamp", "channel")
+    is_error_frame = False
+    is_remote_frame = False
+    is_fd = False
+    is_rx = True
+    bitrate_switch = False
+    error_state_indicator = False
+
+    def __init__(self, arbitration_id: int, is_extended_id: bool, dlc: int, data: bytes):
+        self.arbitration_id = arbitration_id
+        self.is_extended_id = is_extended_id
+        self.dlc = dlc
+        self.data = data
+        self.timestamp = 0.0
+        self.channel = None
+
+    def __repr__(self) -> str:
+        return (
+            f"Frame(0x{self.arbitration_id:x}, extended={self.is_extended_id}, "
+            f"dlc={self.dlc}, data={bytes(self.data).hex()})"
+        )
+
+
+def to_message(frame) -> can.Message:
+    """The ``can.Message`` a :class:`Frame` stands for (a ``can.Message`` is returned as
+    it is)."""
+    if isinstance(frame, can.Message):
+        return frame
+    return can.Message(
+        timestamp=frame.timestamp,
+        arbitration_id=frame.arbitration_id,
+        is_extended_id=frame.is_extended_id,
+        dlc=frame.dlc,
+        data=frame.data,
+        channel=frame.channel,
+    )
 
 
 class InProcessBus(can.BusABC):
@@ -28,7 +82,8 @@ class InProcessBus(can.BusABC):
         self._peers.append(self)
         super().__init__(channel=channel, **kwargs)
 
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+    def send(self, msg, timeout: float | None = None) -> None:
+        """Queue ``msg`` (a ``can.Message`` or a :class:`Frame`) for every other client."""
         msg.timestamp = time.time()
         msg.channel = self._channel
         for peer in self._peers:
