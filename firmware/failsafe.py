@@ -220,6 +220,25 @@ class FailsafeManager:
         if name.startswith("LoadCell"):
             self.lc_last_us[int(name[8]) - 1] = t_us
 
+    def vehicle_frame_hook(self, name: str):
+        """:meth:`on_vehicle_frame` for frames of ``name``, made once: ``hook(t_us)`` (the
+        per-frame path)."""
+        fast = name in FAST_FRAMES
+        wind = not fast and name == "Anemometer"
+        lc = int(name[8]) - 1 if name.startswith("LoadCell") else None
+
+        def hook(t_us: int) -> None:
+            self.last_vehicle_us = t_us
+            if fast:
+                ids = self.window_ids
+                ids[name] = ids.get(name, 0) + 1
+            elif wind:
+                self.wind_last_us = t_us
+            if lc is not None:
+                self.lc_last_us[lc] = t_us
+
+        return hook
+
     def on_junk_frame(self) -> None:
         self.window_junk += 1
 

@@ -379,8 +379,44 @@ class FlightController:
         table = {}
         for name, mc in self.codec.compiled.items():
             h = handlers.get(name, self._ignore)
-            table[(mc.frame_id, mc.is_extended)] = (mc, h, name in FREEZE_CHECKED)
+            path = self._frame_path(mc, h, name in FREEZE_CHECKED)
+            table[(mc.frame_id, mc.is_extended)] = (path, mc.length)
         return table
+
+    def _frame_path(self, mc, handler, frozen_check: bool):
+        """The whole per-frame path of one message, made once: decode, then the sync, the
+        link-cut switch, or (the vehicle's frames) the range and freeze checks, the
+        failsafes' frame hook and the handler."""
+        unpack, name = mc.unpack, mc.name
+        if name == "Plant_Sync":
+
+            def sync(msg):
+                values = unpack(msg.data)
+                if not self.realtime:
+                    self.on_sync(int(values[0]), int(values[1]))
+
+            return sync
+        if name == "Rig_Link_Cut":
+
+            def link_cut(msg):
+                values = unpack(msg.data)
+                if self.mavlink is not None:
+                    self.mavlink.set_cut(bool(values[0]))
+
+            return link_cut
+        hook = self.fs.vehicle_frame_hook(name)
+        plausible = self._plausible
+
+        def vehicle(msg):
+            data = msg.data
+            values = unpack(data)
+            t = self.now_us if not self.realtime else int(time.monotonic() * 1e6)
+            if frozen_check and not plausible(mc, values, bytes(data), t):
+                return
+            hook(t)
+            handler(t, values)
+
+        return vehicle
 
     @staticmethod
     def _ignore(t_us: int, values) -> None:
@@ -389,38 +425,21 @@ class FlightController:
     def on_frame(self, msg) -> None:
         self.counters.frames += 1
         entry = self._dispatch.get((msg.arbitration_id, bool(msg.is_extended_id)))
-        try:
-            if entry is None:
+        if (
+            entry is None or msg.is_error_frame or msg.is_remote_frame or msg.is_fd
+            or len(msg.data) != entry[1] or msg.dlc != entry[1]
+        ):  # fmt: skip
+            try:
                 self.codec.classify(msg)  # raises the frame's error
-            mc, handler, frozen_check = entry
-            if (
-                msg.is_error_frame or msg.is_remote_frame or msg.is_fd
-                or len(msg.data) != mc.length or msg.dlc != mc.length
-            ):  # fmt: skip
-                self.codec.classify(msg)
-        except UnknownFrame:
-            self.counters.unknown_frames += 1
-            self.fs.on_junk_frame()
-            return
-        except (BadFrame, CanDatabaseError):
-            self.counters.bad_frames += 1
-            self.fs.on_junk_frame()
-            return
-        values = mc.unpack(msg.data)
-        t = self.now_us if not self.realtime else int(time.monotonic() * 1e6)
-        name = mc.name
-        if name == "Plant_Sync":
-            if not self.realtime:
-                self.on_sync(int(values[0]), int(values[1]))
-            return
-        if name == "Rig_Link_Cut":
-            if self.mavlink is not None:
-                self.mavlink.set_cut(bool(values[0]))
-            return
-        if frozen_check and not self._plausible(mc, values, bytes(msg.data), t):
-            return
-        self.fs.on_vehicle_frame(name, t)
-        handler(t, values)
+            except UnknownFrame:
+                self.counters.unknown_frames += 1
+                self.fs.on_junk_frame()
+                return
+            except (BadFrame, CanDatabaseError):
+                self.counters.bad_frames += 1
+                self.fs.on_junk_frame()
+                return
+        entry[0](msg)
 
     def _on_anemometer(self, t_us: int, v) -> None:
         w = v[0]
@@ -453,17 +472,16 @@ class FlightController:
         has not stood still for FS_FRZ_TMO (a real sensor's noise always moves it)."""
         name = mc.name
         source = FRAME_SOURCE.get(name)
-        if not mc.in_range(values):  # also NaN
+        if not mc.in_range_values(*values):  # also NaN
             self.counters.out_of_range += 1
             if source:
                 sg, v = mc.out_of_range(values)
                 self.sensor_why[source] = f"out of range ({sg} {v:g})"
             return False
-        frz = self.p["FS_FRZ_TMO"]
         last = self._last_bytes.get(name)
         if last is None or last[0] != data:
             self._last_bytes[name] = (data, t_us)
-        elif frz > 0 and (t_us - last[1]) * 1e-6 >= frz:
+        elif (frz := self.p["FS_FRZ_TMO"]) > 0 and (t_us - last[1]) * 1e-6 >= frz:
             self.counters.frozen_frames += 1
             if source:
                 self.sensor_why[source] = "frozen"
