@@ -270,6 +270,11 @@ class Estimator:
         """Last altimeter innovation (altimeter minus the vertical speed's reference), m."""
         return self.alt_reference.innov
 
+    def _ages(self, t_us: int, *sources: str) -> list[float]:
+        """:meth:`age_s` of each of ``sources``, in one call."""
+        last = self.last
+        return [math.inf if last[s] is None else (t_us - last[s]) * 1e-6 for s in sources]
+
     def age_s(self, source: str, t_us: int) -> float:
         last = self.last[source]
         return math.inf if last is None else (t_us - last) * 1e-6
@@ -383,19 +388,24 @@ class Estimator:
 
     def _propagate(self, att: np.ndarray, dt: float) -> None:
         """Advance Euler angles ``att`` in place by the measured body rates (eqs. 1-3)."""
-        phi, theta = att[0], att[1]
-        p, q, r = self.rate
-        att[0] += dt * (p + (q * math.sin(phi) + r * math.cos(phi)) * math.tan(theta))
-        att[1] += dt * (q * math.cos(phi) - r * math.sin(phi))
-        att[2] += dt * (q * math.sin(phi) + r * math.cos(phi)) / math.cos(theta)
+        # Python floats, not numpy scalars: the same operations, in the same order
+        phi, theta = float(att[0]), float(att[1])
+        p, q, r = self.rate.tolist()
+        sf, cf = math.sin(phi), math.cos(phi)
+        turn = q * sf + r * cf
+        att[0] += dt * (p + turn * math.tan(theta))
+        att[1] += dt * (q * cf - r * sf)
+        att[2] += dt * turn / math.cos(theta)
 
 
 def _attitude_innovation(measured: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:
     """AHRS minus the gyros' reference: its size max(|roll|, |pitch|) and the difference
     (yaw wrapped to +-pi, as the AHRS wraps it)."""
-    d = measured - ref
-    d[2] = math.remainder(d[2], 2.0 * math.pi)
-    return max(abs(d[0]), abs(d[1])), d
+    m0, m1, m2 = measured.tolist()
+    r0, r1, r2 = ref.tolist()
+    d0, d1 = m0 - r0, m1 - r1  # Python floats: numpy's elementwise difference, bit for bit
+    d = np.array((d0, d1, math.remainder(m2 - r2, 2.0 * math.pi)))
+    return max(abs(d0), abs(d1)), d
 
 
 def _integrate(value: float, dt: float, rate: float) -> float:

@@ -244,10 +244,8 @@ class HilPlant:
             self._heading_applied = tt.heading
 
     def sync_frame(self, codec: PlantCodec):
-        return codec.encode(
-            "Plant_Sync",
-            {"Sim_Time_us": int(round(self.t * 1e6)), "Frame_Counter": self.k % (1 << 24)},
-        )
+        # codec.encode("Plant_Sync", {...}) without the dict: the values in signal order
+        return codec.frame(codec.sync_codec, int(round(self.t * 1e6)), self.k % (1 << 24))
 
     def handle(self, name: str, sig: dict) -> int | None:
         """Apply one frame from the firmware; returns the node of a Set_Input_Vel."""
