@@ -15,7 +15,7 @@ from pathlib import Path
 import can
 import cantools
 
-from firmware.can.codegen import CodegenError, MessageCodec, compile_database
+from firmware.can.codegen import CodegenError, MessageCodec, compile_database, compile_group
 
 from .errors import PlantError
 
@@ -140,9 +140,28 @@ class PlantCodec:
             data = mc.pack_saturated(*values)
         except ValueError as exc:
             raise PlantCanError(str(exc)) from None
+        return self.make_frame(mc, data)
+
+    def make_frame(self, mc: MessageCodec, data: bytes):
+        """The frame (``frame_type``, or ``can.Message``) of message ``mc`` with payload
+        ``data``."""
         if self.frame_type is not None:
             return self.frame_type(mc.frame_id, mc.is_extended, len(data), data)
         return can.Message(arbitration_id=mc.frame_id, is_extended_id=mc.is_extended, data=data)
+
+    def group_packer(self, codecs: list[MessageCodec], picks: list[list[int]]):
+        """``pack(values) -> payloads`` of several messages at once (see
+        :func:`firmware.can.codegen.compile_group`; saturating, a NaN refused:
+        PlantCanError)."""
+        pack, _ = compile_group(codecs, picks)
+
+        def packer(values):
+            try:
+                return pack(values)
+            except ValueError as exc:
+                raise PlantCanError(str(exc)) from None
+
+        return packer
 
     def decode(self, msg: can.Message):
         """(name, signals) of a frame, or None (counted) for unknown, error or bad frames."""

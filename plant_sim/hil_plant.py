@@ -52,7 +52,6 @@ import collections
 import csv
 import logging
 import math
-import operator
 import signal
 import sys
 import time
@@ -128,13 +127,12 @@ class HilPlant:
         self.last_reading = None  # the sensors' reading by name (fault injection only)
         self.tension_true = np.full(3, np.nan)  # the tensions of the last reading, N
         self._plans: dict = {}
-        self._encoder_picks = [
-            operator.itemgetter(V_ENCODERS + 2 * i, V_ENCODERS + 2 * i + 1) for i in range(3)
-        ]
 
-    def _plan(self, codec: PlantCodec, names: tuple[str, ...]) -> list:
-        """(compiled message, picker of its values in signal order from the reading of
-        :meth:`SensorSuite.values`) of each frame of ``names`` (made once per codec)."""
+    def _plan(self, codec: PlantCodec, names: tuple[str, ...]) -> tuple:
+        """(packer, messages, number of sensor messages): one generated function that
+        packs the frames of ``names`` and then the three drives' encoder estimates from
+        the reading of :meth:`SensorSuite.values` (:meth:`PlantCodec.group_packer`), and
+        the compiled messages of those payloads, in order (made once per codec)."""
         key = (id(codec), names)
         plan = self._plans.get(key)
         if plan is None:
@@ -144,10 +142,12 @@ class HilPlant:
             for n in range(3):
                 index[(f"LoadCell{n + 1}", "Tension")] = V_TENSION + n
                 index[(f"LoadCell{n + 1}", "Status")] = N_VALUES  # the 0 appended
-            plan = []
-            for mc in codec.sensor_codecs(names):
-                plan.append((mc, operator.itemgetter(*(index[(mc.name, s)] for s in mc.signals))))
-            self._plans[key] = plan
+            sensors = codec.sensor_codecs(names)
+            picks = [[index[(mc.name, s)] for s in mc.signals] for mc in sensors]
+            encoders = [enc for enc, _ in codec.drive_codecs]
+            picks += [[V_ENCODERS + 2 * i, V_ENCODERS + 2 * i + 1] for i in range(3)]
+            mcs = [*sensors, *encoders]
+            plan = self._plans[key] = (codec.group_packer(mcs, picks), mcs, len(sensors))
         return plan
 
     @property
@@ -179,15 +179,17 @@ class HilPlant:
             # The lean path: one compiled reading, each frame's values picked by index.
             vals = self.sensors.values(self.x, self.ucmd, self.wind[step_idx]).tolist()
             vals.append(0)  # the load cells' Status
-            frame = codec.frame
-            msgs = [frame(mc, *pick(vals)) for mc, pick in self._plan(codec, names)]
+            pack, mcs, n_sensors = self._plan(codec, names)
+            payloads = pack(vals)  # the sensor frames, then the three encoder estimates
+            make = codec.make_frame
+            msgs = [make(mcs[i], payloads[i]) for i in range(n_sensors)]
             self.tension_true = np.array(vals[V_TENSION_TRUE : V_TENSION_TRUE + 3])
-            encoders = [pick(vals) for pick in self._encoder_picks]
+            enc_frames = [make(mcs[n_sensors + i], payloads[n_sensors + i]) for i in range(3)]
         else:
             reading = self.sensors.read(self.x, self.ucmd, self.wind[step_idx])
             self.last_reading = reading
             self.tension_true = reading["_tension_true"]
-            encoders = reading["_encoders"]
+            encoders, enc_frames = reading["_encoders"], None
             msgs = []
             for name in names:
                 m = codec.encode(name, inj.sensor_values(t, name, reading[name]))
@@ -200,7 +202,7 @@ class HilPlant:
                 inj.drive_frames_silenced(2 if slow else 1)
                 continue
             enc, beat = codec.drive_codecs[i]
-            msgs.append(codec.frame(enc, *encoders[i]))
+            msgs.append(enc_frames[i] if enc_frames is not None else codec.frame(enc, *encoders[i]))
             if slow:
                 msgs.append(codec.frame(beat, d.error, d.state, 0, 0))
         msgs += self.turntable_frames(codec, slow)

@@ -89,6 +89,7 @@ class MessageCodec:
     pack_saturated: object = field(repr=False)
     in_range_values: object = field(repr=False)
     source: str = field(repr=False)
+    message: Message = field(repr=False, default=None)  # the cantools message compiled
 
     def in_range(self, values) -> bool:
         """Whether every value lies inside its signal's range (False for a NaN)."""
@@ -177,6 +178,22 @@ def _struct_format(msg: Message) -> str | None:
     return fmt + (f"{tail // 8}x" if tail else "")
 
 
+def _pack_expr(msg: Message, args: list[str], struct_name: str) -> str:
+    """The expression that packs ``msg`` from the physical values named ``args`` (signal
+    order) into its payload: ``struct_name.pack(...)`` of the raw values where the layout
+    is a ``struct`` format, the shifted raw codes of one little-endian integer otherwise."""
+    order = list(msg.signals)
+    if _struct_format(msg) is not None:
+        by_start = sorted(range(len(order)), key=lambda i: order[i].start)
+        raws = ", ".join(_scaled_to_raw(order[i], args[i]) for i in by_start)
+        return f"{struct_name}.pack({raws})"
+    body = []
+    for i, s in enumerate(order):
+        mask = (1 << s.length) - 1
+        body.append(f"(({_scaled_to_raw(s, args[i])}) & {mask}) << {s.start}")
+    return f"({' | '.join(body) or '0'}).to_bytes({msg.length}, 'little')"
+
+
 def _check(msg: Message) -> None:
     if msg.is_multiplexed() or msg.is_container:
         raise CodegenError(f"{msg.name}: multiplexed and container messages are not compiled")
@@ -197,11 +214,9 @@ def compile_message(msg: Message) -> MessageCodec:
     order = list(msg.signals)  # the DBC's order: pack's arguments, unpack's results
     args = [f"v{i}" for i in range(len(order))]
     fmt = _struct_format(msg)
-    lines: list[str] = []
+    lines: list[str] = [f"def pack({', '.join(args)}):", f"    return {_pack_expr(msg, args, '_S')}", ""]
     if fmt is not None:
         by_start = sorted(range(len(order)), key=lambda i: order[i].start)
-        raws = ", ".join(_scaled_to_raw(order[i], args[i]) for i in by_start)
-        lines += [f"def pack({', '.join(args)}):", f"    return _S.pack({raws})", ""]
         fields = [f"r{i}" for i in by_start]
         scaled = ", ".join(_raw_to_scaled(order[i], f"r{i}") for i in range(len(order)))
         lines += [
@@ -212,14 +227,7 @@ def compile_message(msg: Message) -> MessageCodec:
     else:
         if any(s.conversion.is_float for s in order):
             raise CodegenError(f"{msg.name}: a float signal that is not byte-aligned")
-        body = []
-        for i, s in enumerate(order):
-            mask = (1 << s.length) - 1
-            body.append(f"(({_scaled_to_raw(s, args[i])}) & {mask}) << {s.start}")
         lines += [
-            f"def pack({', '.join(args)}):",
-            f"    return ({' | '.join(body) or '0'}).to_bytes({msg.length}, 'little')",
-            "",
             "def unpack(data):",
             "    n = int.from_bytes(data, 'little')",
         ]
@@ -265,7 +273,42 @@ def compile_message(msg: Message) -> MessageCodec:
         pack_saturated=scope["pack_saturated"],
         in_range_values=scope["in_range"],
         source=source,
+        message=msg,
     )
+
+
+def compile_group(codecs, picks) -> tuple[object, str]:
+    """Generate one function that packs several messages at once, saturating as
+    ``pack_saturated`` does: ``pack_group(values) -> tuple of payloads``, message ``i``'s
+    signal ``j`` taken from ``values[picks[i][j]]``; ValueError (naming the signal) for a
+    NaN. A period's sensor frames are packed by one call (the arithmetic of each message's
+    ``pack``, from the same generator). Returns (the function, its source).
+    """
+    lines = ["def pack_group(values):"]
+    scope: dict = {"_int_raw": _int_raw}
+    outs = []
+    for i, (mc, pick) in enumerate(zip(codecs, picks, strict=True)):
+        if len(pick) != len(mc.signals):
+            raise CodegenError(f"{mc.name}: {len(pick)} values for {len(mc.signals)} signals")
+        args = [f"m{i}_{j}" for j in range(len(pick))]
+        for j, (a, k) in enumerate(zip(args, pick, strict=True)):
+            lo, hi = f"_lo{i}_{j}", f"_hi{i}_{j}"
+            scope[lo], scope[hi] = mc.minimum[j], mc.maximum[j]
+            what = f"{mc.name}.{mc.signals[j]}: NaN cannot be encoded"
+            lines += [
+                f"    {a} = values[{int(k)}]",
+                f"    if {a} != {a}:",
+                f"        raise ValueError({what!r})",
+                f"    {a} = {lo} if {a} < {lo} else {hi} if {a} > {hi} else {a}",
+            ]
+        fmt = _struct_format(mc.message)
+        scope[f"_S{i}"] = struct.Struct(fmt) if fmt else None
+        outs.append(_pack_expr(mc.message, args, f"_S{i}"))
+    lines.append(f"    return ({', '.join(outs)}{',' if len(outs) == 1 else ''})")
+    source = "\n".join(lines) + "\n"
+    names = "+".join(mc.name for mc in codecs)
+    exec(compile(source, f"<dbc group {names}>", "exec"), scope)  # noqa: S102
+    return scope["pack_group"], source
 
 
 def compile_database(db: Database) -> CompiledDatabase:

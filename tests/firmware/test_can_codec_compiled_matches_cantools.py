@@ -154,3 +154,35 @@ def test_a_message_the_compiler_does_not_take_is_named():
         compile_message(db.messages[0])
     with pytest.raises(CanDatabaseError, match="cannot be compiled"):
         CanCodec(db)
+
+
+def test_a_group_packs_each_message_as_its_own_pack_saturated():
+    """``compile_group`` (a period's frames packed by one generated function) gives each
+    message the payload of its own ``pack_saturated``, over values inside, at and beyond
+    each range, and refuses a NaN naming the same signal."""
+    from firmware.can.codegen import compile_group
+
+    rng = random.Random(14)
+    codecs = [COMPILED.by_name[m.name] for m in MESSAGES]
+    picks, n = [], 0
+    for mc in codecs:
+        picks.append(list(range(n, n + len(mc.signals))))
+        n += len(mc.signals)
+    pack, source = compile_group(codecs, picks)
+    assert "def pack_group(values):" in source
+    for _ in range(300):
+        values = []
+        for mc in codecs:
+            for s, lo, hi in zip(mc.message.signals, mc.minimum, mc.maximum, strict=True):
+                span = (hi - lo) if math.isfinite(hi - lo) else 1e6
+                v = rng.uniform(lo - 0.1 * span, hi + 0.1 * span)
+                values.append(v if s.conversion.is_float or s.scale != 1 else round(v))
+        got = pack(values)
+        want = [
+            mc.pack_saturated(*(values[k] for k in pick))
+            for mc, pick in zip(codecs, picks, strict=True)
+        ]
+        assert list(got) == want
+    values[picks[3][0]] = math.nan
+    with pytest.raises(ValueError, match=f"{codecs[3].name}.{codecs[3].signals[0]}: NaN"):
+        pack(values)
