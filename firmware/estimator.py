@@ -62,6 +62,7 @@ taut tethers hold the shroud; vertical speed from the altimeter frame).
 from __future__ import annotations
 
 import math
+from math import isfinite
 
 import numpy as np
 
@@ -69,6 +70,7 @@ from .filters import ComplementaryFilter, KinematicReference
 from .jit import jit
 
 SOURCES = ("imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel", "enc1", "enc2", "enc3")
+_ENC_SOURCES = SOURCES[5:]
 #: Consecutive control periods with more than one gyro frame each after which the attitude
 #: reference is started again from the AHRS (module docstring). Jitter alone cannot bring
 #: two frames a period for three periods running: on average one frame comes per period.
@@ -130,39 +132,56 @@ class Estimator:
                          0.0, 0.0, 1.0, z33, z3, np.ones(3, dtype=bool))  # fmt: skip
 
     # ----------------------------------------------------------------- frame inputs
-    def _accept(self, source: str, t_us: int, *values) -> bool:
-        if not _finite(*values):
-            self.rejected += 1
-            return False
-        self.last[source] = t_us
-        return True
-
+    # The frame inputs below are the per-frame path: _accept's test and bookkeeping
+    # written out in each (a frame with a non-finite value is counted and ignored).
     def on_attitude(self, t_us, roll, pitch, yaw):
-        if self._accept("imu_att", t_us, roll, pitch, yaw):
-            self.att_meas[:] = (roll, pitch, yaw)
+        if isfinite(roll) and isfinite(pitch) and isfinite(yaw):
+            self.last["imu_att"] = t_us
+            m = self.att_meas
+            m[0], m[1], m[2] = roll, pitch, yaw
+        else:
+            self.rejected += 1
 
     def on_rates(self, t_us, p, q, r):
-        if self._accept("imu_rate", t_us, p, q, r):
-            self.rate[:] = (p, q, r)
+        if isfinite(p) and isfinite(q) and isfinite(r):
+            self.last["imu_rate"] = t_us
+            m = self.rate
+            m[0], m[1], m[2] = p, q, r
             self._rate_frames += 1
+        else:
+            self.rejected += 1
 
     def on_altitude(self, t_us, altitude, climb_rate):
-        if self._accept("alt", t_us, altitude, climb_rate):
+        if isfinite(altitude) and isfinite(climb_rate):
+            self.last["alt"] = t_us
             self.alt_meas = altitude
             self.alt_vz = climb_rate
+        else:
+            self.rejected += 1
 
     def on_gnss_position(self, t_us, north, east):
-        if self._accept("gnss_pos", t_us, north, east):
-            self.pos_ne[:] = (north, east)
+        if isfinite(north) and isfinite(east):
+            self.last["gnss_pos"] = t_us
+            m = self.pos_ne
+            m[0], m[1] = north, east
+        else:
+            self.rejected += 1
 
     def on_gnss_velocity(self, t_us, vn, ve, vd):
-        if self._accept("gnss_vel", t_us, vn, ve, vd):
-            self.v_ned[:] = (vn, ve, vd)
+        if isfinite(vn) and isfinite(ve) and isfinite(vd):
+            self.last["gnss_vel"] = t_us
+            m = self.v_ned
+            m[0], m[1], m[2] = vn, ve, vd
+        else:
+            self.rejected += 1
 
     def on_encoder(self, t_us, winch: int, pos_rev, vel_rps):
-        if self._accept(f"enc{winch + 1}", t_us, pos_rev, vel_rps):
+        if isfinite(pos_rev) and isfinite(vel_rps):
+            self.last[_ENC_SOURCES[winch]] = t_us
             self.enc_pos[winch] = pos_rev
             self.enc_vel[winch] = vel_rps
+        else:
+            self.rejected += 1
 
     def on_turntable(self, t_us, pos_rev, vel_rps):
         """The turntable encoder: the base's turn from encoder zero (rad, clockwise)."""

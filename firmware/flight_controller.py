@@ -405,18 +405,35 @@ class FlightController:
 
             return link_cut
         hook = self.fs.vehicle_frame_hook(name)
-        plausible = self._plausible
+        if not frozen_check:
 
-        def vehicle(msg):
+            def vehicle(msg):
+                values = unpack(msg.data)
+                t = self.now_us if not self.realtime else int(time.monotonic() * 1e6)
+                hook(t)
+                handler(t, values)
+
+            return vehicle
+        plausible, in_range = self._plausible, mc.in_range_values
+        source, last_bytes, why = FRAME_SOURCE.get(name), self._last_bytes, self.sensor_why
+
+        def sensor(msg):
             data = msg.data
             values = unpack(data)
             t = self.now_us if not self.realtime else int(time.monotonic() * 1e6)
-            if frozen_check and not plausible(mc, values, bytes(data), t):
-                return
+            data = bytes(data)
+            last = last_bytes.get(name)
+            if (last is not None and last[0] == data) or not in_range(*values):
+                if not plausible(mc, values, data, t):  # the whole check, and its counts
+                    return
+            else:  # what _plausible does for a frame in range and with new bytes
+                last_bytes[name] = (data, t)
+                if source:
+                    why[source] = "silent"
             hook(t)
             handler(t, values)
 
-        return vehicle
+        return sensor
 
     @staticmethod
     def _ignore(t_us: int, values) -> None:
