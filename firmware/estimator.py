@@ -120,6 +120,7 @@ class Estimator:
         self.len_correction = np.zeros(3)  # m, geometric minus encoder length, filtered
         self.len_correction_ref = np.zeros(3)  # m, the correction, slowly (FS_SLIP_TC)
         self._geometry = self._read_geometry(params)
+        self._tick_key, self._tick = None, None  # _tick_constants' cache
         self.base_turn = 0.0  # rad, the base's turn from its heading at encoder zero
         self.last_turntable_us = None
         # stand-ins for body_and_lengths' arguments that a period does not use
@@ -231,18 +232,46 @@ class Estimator:
         winch = np.array([[p[f"WNCH_POS{i}_{a}"] for a in "NED"] for i in (1, 2, 3)], float)
         return attach, winch, ea
 
+    def _tick_constants(self, dt: float) -> tuple:
+        """What :meth:`update` derives from the parameters, for a period of ``dt`` s:
+        (stale s, reference gain, EST_ALT_TC, rate low-pass gain, metres per drum rev,
+        encoder-zero lengths (3,), slip reference gain, EST_LEN_DB, FS_TENS_MIN,
+        EST_LEN_TC). Made again whenever a parameter has changed (``ParamStore.version``;
+        every period for parameters without one)."""
+        p = self.p
+        version = getattr(p, "version", None)
+        key = (version, dt)
+        if version is not None and key == self._tick_key:
+            return self._tick
+        rate_tc = p["EST_RATE_TC"]
+        self._tick = (
+            p["EST_STALE_MS"] * 1e-3,
+            min(1.0, dt / p["FS_REF_TC"]),
+            p["EST_ALT_TC"],
+            min(1.0, dt / rate_tc) if rate_tc > 0 else 1.0,
+            2.0 * math.pi * p["WNCH_DRUM_R"] / p["WNCH_GEAR"],
+            np.array([p[f"WNCH_LEN0_{i + 1}"] for i in range(3)]),
+            min(1.0, dt / p["FS_SLIP_TC"]),
+            p["EST_LEN_DB"],
+            p["FS_TENS_MIN"],
+            p["EST_LEN_TC"],
+        )
+        self._tick_key = key
+        return self._tick
+
     def _length_inputs(self, t_us: int, dt: float):
         """What :func:`body_and_lengths` needs to pull each taut line's correction toward
         its geometric length (module docstring): (gain, winches (3, 3) NED as the base
         is turned, shroud position NED (3,), lines with a fresh load cell (3,)), or None
         when no line is corrected this period."""
-        tc = self.p["EST_LEN_TC"]
+        consts = self._tick_constants(dt)
+        tc = consts[9]
         if self._geometry is None or tc <= 0.0 or self.h is None or self.pos_f is None:
             return None
         if self.att_fallback or self.alt_fallback or self.gnss_fallback:
             return None
-        stale = self.p["EST_STALE_MS"] * 1e-3
-        if max(self.age_s(s, t_us) for s in ("imu_att", "alt", "gnss_pos")) > stale:
+        stale = consts[0]
+        if max(self._ages(t_us, "imu_att", "alt", "gnss_pos")) > stale:
             return None
         _, winch, _ = self._geometry
         if self.base_turn != 0.0:  # the winches turn with the base
@@ -312,16 +341,20 @@ class Estimator:
 
     def update(self, t_us: int, dt: float) -> np.ndarray:
         """Advance the estimate to ``t_us`` (one control period ``dt`` s); returns x (18,)."""
-        stale = self.p["EST_STALE_MS"] * 1e-3
-        att_fresh = self.age_s("imu_att", t_us) <= stale
+        stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, _ = (
+            self._tick_constants(dt)
+        )
+        age_att, age_rate, age_alt, age_pos, age_vel = self._ages(
+            t_us, "imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel"
+        )
+        att_fresh = age_att <= stale
         if att_fresh and not self.att_fallback:
             self.att[:] = self.att_meas
         else:
             # Dead-reckon the attitude on the rates (eqs. 1-3).
             self._propagate(self.att, dt)
         # Failsafe reference: the gyros' attitude, pulled slowly toward the AHRS.
-        ref_tc = self.p["FS_REF_TC"]
-        rates_fresh = self.age_s("imu_rate", t_us) <= stale
+        rates_fresh = age_rate <= stale
         self._burst = self._burst + 1 if self._rate_frames > 1 else 0
         self._rate_frames = 0
         # Without both the AHRS and the gyros, or with gyro frames of more than one instant
@@ -331,19 +364,19 @@ class Estimator:
         self.att_reference.update(
             dt, self.rate, self.att_meas, fresh=att_fresh,
             inputs_ok=both and self._burst < BURST_PERIODS, restart_ok=both,
-            gain=min(1.0, dt / ref_tc), hold=self.att_fallback,
+            gain=ref_gain, hold=self.att_fallback,
         )  # fmt: skip
-        alt_fresh = self.alt_meas is not None and self.age_s("alt", t_us) <= stale
-        if self.gnss_fallback or self.age_s("gnss_vel", t_us) > stale:
+        alt_fresh = self.alt_meas is not None and age_alt <= stale
+        if self.gnss_fallback or age_vel > stale:
             v_up = self.alt_vz if alt_fresh else 0.0
         else:
             v_up = -self.v_ned[2]
-        vel_fresh = self.age_s("gnss_vel", t_us) <= stale
+        vel_fresh = age_vel <= stale
         # No vertical speed at all (the bus silent): the reference restarts from the
         # altimeter when it is back.
         self.alt_reference.update(
             dt, v_up, self.alt_meas, fresh=alt_fresh, inputs_ok=alt_fresh or vel_fresh,
-            restart_ok=alt_fresh, gain=min(1.0, dt / ref_tc), hold=self.alt_fallback,
+            restart_ok=alt_fresh, gain=ref_gain, hold=self.alt_fallback,
         )  # fmt: skip
         alt = self.alt_filter
         if alt.value is None:
@@ -352,14 +385,14 @@ class Estimator:
             if self.alt_meas is not None:
                 alt.start(self.alt_meas)
         elif self.alt_fallback:
-            vel_ok = self.age_s("gnss_vel", t_us) <= stale or alt_fresh
+            vel_ok = age_vel <= stale or alt_fresh
             if not vel_ok and self._fallback_ratio is not None:
                 h0, L0 = self._fallback_ratio
                 alt.value = h0 * float(np.mean(self.x[12:15])) / L0
             else:
                 alt.coast(dt, v_up)
         elif alt_fresh:
-            alt.correct(dt, v_up, self.alt_meas, self.p["EST_ALT_TC"])
+            alt.correct(dt, v_up, self.alt_meas, alt_tc)
         else:
             alt.coast(dt, v_up)
         # Horizontal position: the same complementary filter as the altitude (GNSS position
@@ -370,16 +403,13 @@ class Estimator:
                 pos.start(self.pos_ne)
         elif self.gnss_fallback:
             pass  # position held: the taut tethers hold the shroud
-        elif self.age_s("gnss_pos", t_us) <= stale:
-            pos.correct(dt, self.v_ned[:2], self.pos_ne, self.p["EST_ALT_TC"])
+        elif age_pos <= stale:
+            pos.correct(dt, self.v_ned[:2], self.pos_ne, alt_tc)
         else:
             pos.coast(dt, self.v_ned[:2])
         # Velocities and rates feed the LQR directly: a first-order low-pass (EST_RATE_TC)
         # keeps sensor noise out of the winch commands at the cost of a short lag.
-        a = min(1.0, dt / self.p["EST_RATE_TC"]) if self.p["EST_RATE_TC"] > 0 else 1.0
         v_ned = self.v_ned if not self.gnss_fallback else np.array([0.0, 0.0, -v_up])
-        metres_per_rev = 2.0 * math.pi * self.p["WNCH_DRUM_R"] / self.p["WNCH_GEAR"]
-        lu0 = np.array([self.p[f"WNCH_LEN0_{i + 1}"] for i in range(3)])
         lengths = self._length_inputs(t_us, dt)
         geometry = self._geometry
         correct = lengths is not None
@@ -392,9 +422,8 @@ class Estimator:
             self.att, v_ned, self.rate, a, not self.filtered_once, self.v_body_f, self.rate_f,
             self.x, self.h if have_pos else 0.0, self.pos_f if have_pos else self._no_pos,
             have_pos, self.enc_pos, self.enc_vel, lu0, metres_per_rev, self.len_correction,
-            self.len_correction_ref, min(1.0, dt / self.p["FS_SLIP_TC"]), correct,
-            geometry[0], geometry[2], self.tension, self.p["EST_LEN_DB"],
-            self.p["FS_TENS_MIN"], *lengths,
+            self.len_correction_ref, slip_gain, correct,
+            geometry[0], geometry[2], self.tension, len_db, tens_min, *lengths,
         )  # fmt: skip
         self.filtered_once = True
         return self.x.copy()

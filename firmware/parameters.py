@@ -234,6 +234,9 @@ class ParamStore:
         self.index = {p.name: i for i, p in enumerate(defs)}
         self.values = {p.name: float(p.default) for p in defs}
         self.rejected = 0
+        # +1 at every change of a value: what is derived from the values can be cached
+        # against it (the estimator's per-tick constants)
+        self.version = 0
 
     def __len__(self) -> int:
         return len(self.defs)
@@ -259,6 +262,7 @@ class ParamStore:
         why = self.check(name, value)
         if why is None:
             self.values[name] = float(value)
+            self.version += 1
         else:
             self.rejected += 1
         return why
@@ -271,6 +275,7 @@ class ParamStore:
                 raise ParameterError(why)
         for name, value in values.items():
             self.values[name] = float(value)
+        self.version += 1
 
     def load_parm(self, path: str | Path) -> int:
         """Load a ``.parm`` file (all or nothing); returns the number of values set."""
