@@ -107,7 +107,9 @@ class Estimator:
         self.att_meas = np.zeros(3)
         self.alt_vz = 0.0  # the altimeter frame's own vertical speed, m/s (up)
         # Failsafe references, innovations and fallbacks (module docstring).
-        self.att_reference = KinematicReference(self._propagate_by, _attitude_innovation)
+        self.att_reference = KinematicReference(
+            self._propagate_by, _attitude_innovation, _attitude_correct
+        )
         self.alt_reference = KinematicReference(_integrate, _difference)
         self.att_fallback = False
         self._rate_frames = 0  # gyro frames since the last update
@@ -454,6 +456,17 @@ def _attitude_innovation(measured: np.ndarray, ref: np.ndarray) -> tuple[float, 
     d0, d1 = m0 - r0, m1 - r1  # Python floats: numpy's elementwise difference, bit for bit
     d = np.array((d0, d1, math.remainder(m2 - r2, 2.0 * math.pi)))
     return max(abs(d0), abs(d1)), d
+
+
+def _attitude_correct(ref: np.ndarray, measured: np.ndarray, gain: float, hold: bool) -> float:
+    """:func:`_attitude_innovation` and the reference's correction ``ref += d * gain``
+    (unless ``hold``), in place, on Python floats: the same operations, bit for bit."""
+    m0, m1, m2 = measured.tolist()
+    r0, r1, r2 = ref.tolist()
+    d0, d1, d2 = m0 - r0, m1 - r1, math.remainder(m2 - r2, 2.0 * math.pi)
+    if not hold:
+        ref[0], ref[1], ref[2] = r0 + d0 * gain, r1 + d1 * gain, r2 + d2 * gain
+    return max(abs(d0), abs(d1))
 
 
 def _integrate(value: float, dt: float, rate: float) -> float:

@@ -62,6 +62,11 @@ class KinematicReference:
     innovation : callable
         ``innovation(measured, value) -> (size, difference)``: the innovation's size (a
         float, what the failsafes compare) and the difference the correction pulls by.
+    correct : callable, optional
+        ``correct(value, measured, gain, hold) -> size``: the innovation and (unless
+        ``hold``) the correction ``value += difference * gain`` done in place in one call,
+        the same arithmetic as ``innovation`` and the update's own correction (a faster
+        path for an array reference).
 
     Attributes
     ----------
@@ -78,9 +83,11 @@ class KinematicReference:
         self,
         propagate: Callable[[object, float, object], object],
         innovation: Callable[[object, object], tuple[float, object]],
+        correct: Callable[[object, object, float, bool], float] | None = None,
     ):
         self._propagate = propagate
         self._innovation = innovation
+        self._correct = correct
         self.value = None
         self.innov = 0.0
         self.lost = False
@@ -129,6 +136,9 @@ class KinematicReference:
         else:
             self.value = self._propagate(self.value, dt, rate)
             if fresh:
+                if self._correct is not None:
+                    self.innov = self._correct(self.value, measured, gain, hold)
+                    return
                 self.innov, diff = self._innovation(measured, self.value)
                 if not hold:
                     self.value += diff * gain

@@ -361,6 +361,10 @@ class PlantNode:
 
     def resend(self, bus) -> None:
         self.copies += 1
+        send_all = getattr(bus, "send_all", None)  # the in-process bus: all at once
+        if send_all is not None:
+            send_all(self.frames)
+            return
         for m in self.frames:  # the same frames: nothing changes but time
             bus.send(m)
 

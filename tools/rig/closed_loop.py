@@ -35,6 +35,14 @@ def mission_of(scenario: Scenario) -> list[tuple[float, float, float, float]]:
     return [(s.time, s.altitude, s.pitch, s.roll) for s in scenario.setpoints]
 
 
+def _drainer(bus):
+    """``drain() -> list``: every frame queued for ``bus`` now, in order (the in-process
+    bus's own ``drain``; ``recv(0)`` until nothing comes on python-can's buses)."""
+    if isinstance(bus, InProcessBus):
+        return bus.drain
+    return lambda: list(iter(lambda: bus.recv(0), None))
+
+
 def run_in_process(
     scenario: Scenario,
     params: dict[str, float],
@@ -100,6 +108,7 @@ def run_in_process(
     if attach is not None:
         attach(fc)  # e.g. a MAVLink link, which registers its own tasks
     n = scenario.n_periods if duration is None else int(round(duration * scenario.control_rate))
+    fw_drain, plant_drain = _drainer(fw_bus), _drainer(plant_bus)
     t0 = time.perf_counter()
     try:
         for k in range(n):
@@ -108,10 +117,12 @@ def run_in_process(
                 on_period(k, third)
                 while third is not None and third.recv(0) is not None:
                     pass  # the tap's own copy of the traffic: not kept
-            while (m := fw_bus.recv(0)) is not None:
-                fc.on_frame(m)
-            while (m := plant_bus.recv(0)) is not None:
-                node.receive(m)
+            while frames := fw_drain():
+                for m in frames:
+                    fc.on_frame(m)
+            while frames := plant_drain():
+                for m in frames:
+                    node.receive(m)
             if not node.answered():
                 raise RuntimeError(f"firmware did not answer sync {k}")
             node.end_period()

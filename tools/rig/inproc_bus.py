@@ -90,6 +90,26 @@ class InProcessBus(can.BusABC):
             if peer is not self:
                 peer._queue.append(msg)
 
+    def send_all(self, msgs) -> None:
+        """:meth:`send` of each frame of ``msgs``, in order (one call for a period's)."""
+        now, channel = time.time(), self._channel
+        for msg in msgs:
+            msg.timestamp = now
+            msg.channel = channel
+        for peer in self._peers:
+            if peer is not self:
+                peer._queue.extend(msgs)
+
+    def drain(self) -> list:
+        """Every frame queued for this client, in order, at once (as many :meth:`recv`
+        calls would return them; without filters: the in-process loop's bus has none)."""
+        if self._filters:
+            raise RuntimeError("drain() takes no receive filters; use recv()")
+        q = self._queue
+        out = list(q)
+        q.clear()
+        return out
+
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """The next frame or None at once (``BusABC.recv``'s filtering loop only when
         filters are set: this is the in-process loop's per-frame path)."""
