@@ -64,7 +64,7 @@ from .can_link import BUS_LOST_ERRORS, PlantCodec, close_bus, open_bus, turntabl
 from .drives import DriveEmulator
 from .errors import PlantError
 from .fault_injection import FIRMWARE_COMMANDS, Fault, FaultInjector
-from .integrator import rk4_step
+from .integrator import rk4_step, rk4_steps
 from .scenario import Scenario, load_scenario
 from .sensors import FRAME_SIGNALS, N_VALUES, V_ENCODERS, V_TENSION, V_TENSION_TRUE, SensorSuite
 from .state import STATE_NAMES, TETHER_NAMES
@@ -287,6 +287,10 @@ class HilPlant:
                     slip[i] = v
         h = self.sc.plant_step
         base = self.k * self.sc.steps_per_period
+        if slip is None:  # the period's steps in one compiled call
+            self.x = rk4_steps(self.x, self.ucmd, self.wind, base, self.sc.steps_per_period, self.prm, h)
+            self.k += 1
+            return self.tension_true
         for j in range(self.sc.steps_per_period):
             self.x = rk4_step(self.x, self.ucmd, self.wind[base + j], self.prm, h)
             if slip is not None:
@@ -336,6 +340,12 @@ class PlantNode:
         self.answered_once = False  # the firmware has answered a period (free run allowed)
         self.command_gaps: list[dict] = []  # stretches of periods a drive had no command
         self._gap = None
+        # frame id -> (compiled message, node, index of Input_Vel) of each winch's
+        # Set_Input_Vel: the lean path of :meth:`receive`
+        self._input_vel = {}
+        for n in (1, 2, 3):
+            mc = self.codec.compiled[f"Winch{n}_Set_Input_Vel"]
+            self._input_vel[mc.frame_id] = (mc, n, mc.signals.index("Input_Vel"))
         self.rows = None
         self._file = None
         if out_dir is not None:
@@ -369,6 +379,25 @@ class PlantNode:
             bus.send(m)
 
     def receive(self, msg) -> None:
+        vel = self._input_vel.get(msg.arbitration_id)
+        if (
+            vel is not None and self.plant.injector is None
+            and not (msg.is_error_frame or msg.is_remote_frame or msg.is_fd)
+            and msg.is_extended_id == vel[0].is_extended and len(msg.data) == vel[0].length
+        ):  # fmt: skip
+            # The lean path of a winch's Set_Input_Vel (the general one below, written out)
+            mc, n, i_vel = vel
+            if self.stale[n] > 0:
+                self.stale[n] -= 1
+                self.stale_commands += 1
+                return
+            self.received[n] += 1
+            p = self.plant
+            if not p.drives[n - 1].silent:
+                p.pending.append((p.k + p.cmd_latency, n, float(mc.unpack(msg.data)[i_vel])))
+                self.answered_nodes.add(n)
+                return
+            self.received[n] -= 1  # a silent drive: the general path, from the start
         dec = self.codec.decode(msg)
         if dec is None:
             return
@@ -421,6 +450,9 @@ class PlantNode:
 
     def _record_gap(self, k: int) -> None:
         """Extend or close the stretch of periods in which some drive had no command."""
+        if len(self.answered_nodes) == 3 and self._gap is None:  # every drive answered
+            self.answered_once = True
+            return
         missing = sorted({1, 2, 3} - self.answered_nodes)
         t = k * self.sc.control_period
         if missing:

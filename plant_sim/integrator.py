@@ -27,6 +27,20 @@ def rk4_step(x, ucmd, wind, prm, h):
 
 
 @jit
+def rk4_steps(x, ucmd, wind, first, n, prm, h):
+    """``n`` :func:`rk4_step` calls in one, the wind of step j from row ``first + j`` of
+    ``wind``: the same arithmetic (the same workspace-filling steps); returns a new state,
+    ``x`` left as it was."""
+    ws = make_workspace()
+    cur = x.copy()
+    nxt = np.empty(N_STATE)
+    for j in range(n):
+        rk4_step_into(cur, ucmd, wind[first + j], prm, h, ws, nxt)
+        cur, nxt = nxt, cur
+    return cur
+
+
+@jit
 def rk4_step_into(x, ucmd, wind, prm, h, ws, x_next):
     """:func:`rk4_step` writing into x_next, with the scratch arrays of make_workspace()."""
     loads, tension, length, rot, k, xt = ws
