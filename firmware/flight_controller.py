@@ -634,12 +634,19 @@ class FlightController:
 
     def _send_commands(self):
         live = self.armed and self.mode != STANDBY
+        frames = []
         for i in range(3):
             v = self.commands[i] if live and i not in self.fs.idle_winches else 0.0
             self.line_speed_sent[i] = v
             rps = v / self.metres_per_rev
-            self.bus.send(self.codec.frame(self._input_vel[i], rps, 0.0))
-            self.counters.commands_sent += 1
+            frames.append(self.codec.frame(self._input_vel[i], rps, 0.0))
+        send_all = getattr(self.bus, "send_all", None)  # a bus that sends several at once
+        if send_all is not None:
+            send_all(frames)
+        else:
+            for m in frames:
+                self.bus.send(m)
+        self.counters.commands_sent += 3
 
     def _drive_task(self, now_us: int) -> None:
         for i, d in enumerate(self.drives):
@@ -765,13 +772,14 @@ class FlightController:
     def _drive_track_inputs(self, now_us: int) -> DriveTrackInputs:
         """What the failsafes' drive-tracking monitor reads each control tick."""
         est, mpr = self.est, self.metres_per_rev
+        v0, v1, v2 = est.enc_vel.tolist()  # Python floats: the same products
         return DriveTrackInputs(
             now_us=now_us,
             armed=self.armed,
-            drive_state=tuple(d.state for d in self.drives),
-            encoder_age_s=tuple(est.age_s(f"enc{i + 1}", now_us) for i in range(3)),
-            line_speed=tuple(est.enc_vel[i] * mpr for i in range(3)),
-            line_speed_sent=tuple(self.line_speed_sent),
+            drive_state=tuple([d.state for d in self.drives]),
+            encoder_age_s=tuple(est._ages(now_us, "enc1", "enc2", "enc3")),
+            line_speed=(v0 * mpr, v1 * mpr, v2 * mpr),
+            line_speed_sent=tuple(self.line_speed_sent.tolist()),
         )
 
     def _apply_failsafe(self, actions: FailsafeActions) -> None:
