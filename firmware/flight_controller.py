@@ -91,9 +91,7 @@ GC_RATE_HZ = 1.0  # the loop's garbage collection: a slow slot, as a firmware's 
 #: One row of ``firmware_log.csv`` in one formatting operation: exactly the bytes
 #: ``csv.writer`` wrote for the row of ``f"{v:.4f}"``-style strings and the mode and armed
 #: integers (no field needs quoting; the writer's line end is "\r\n").
-LOG_ROW = (
-    "%.3f,%d,%d,%.4f,%.6f,%.6f,%.4f,%.6f,%.6f,%.5f,%.5f,%.5f,%.3f,%.4f,%.4f,%.4f\r\n"
-)
+LOG_ROW = "%.3f,%d,%d,%.4f,%.6f,%.6f,%.4f,%.6f,%.6f,%.5f,%.5f,%.5f,%.3f,%.4f,%.4f,%.4f\r\n"
 
 
 @dataclass

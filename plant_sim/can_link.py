@@ -117,7 +117,9 @@ class PlantCodec:
         )
         self.sync_codec = self.compiled["Plant_Sync"]
         if self.sync_codec.signals != ("Sim_Time_us", "Frame_Counter"):
-            raise PlantCanError(f"{path}: Plant_Sync's signals are not (Sim_Time_us, Frame_Counter)")
+            raise PlantCanError(
+                f"{path}: Plant_Sync's signals are not (Sim_Time_us, Frame_Counter)"
+            )
         self._sensor_codecs: dict[tuple[str, ...], list[MessageCodec]] = {}
 
     def sensor_codecs(self, names: tuple[str, ...]) -> list[MessageCodec]:

@@ -288,7 +288,9 @@ class HilPlant:
         h = self.sc.plant_step
         base = self.k * self.sc.steps_per_period
         if slip is None:  # the period's steps in one compiled call
-            self.x = rk4_steps(self.x, self.ucmd, self.wind, base, self.sc.steps_per_period, self.prm, h)
+            self.x = rk4_steps(
+                self.x, self.ucmd, self.wind, base, self.sc.steps_per_period, self.prm, h
+            )
             self.k += 1
             return self.tension_true
         for j in range(self.sc.steps_per_period):

@@ -214,7 +214,11 @@ def compile_message(msg: Message) -> MessageCodec:
     order = list(msg.signals)  # the DBC's order: pack's arguments, unpack's results
     args = [f"v{i}" for i in range(len(order))]
     fmt = _struct_format(msg)
-    lines: list[str] = [f"def pack({', '.join(args)}):", f"    return {_pack_expr(msg, args, '_S')}", ""]
+    lines: list[str] = [
+        f"def pack({', '.join(args)}):",
+        f"    return {_pack_expr(msg, args, '_S')}",
+        "",
+    ]
     if fmt is not None:
         by_start = sorted(range(len(order)), key=lambda i: order[i].start)
         fields = [f"r{i}" for i in by_start]

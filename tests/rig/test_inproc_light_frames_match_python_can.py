@@ -64,7 +64,9 @@ def test_light_frames_are_the_python_can_frames(params, tmp_path):
             m.arbitration_id, bytes(m.data)
         )
     for name in ("truth.csv", "firmware_log.csv"):
-        assert (tmp_path / "light" / name).read_bytes() == (tmp_path / "message" / name).read_bytes()
+        assert (tmp_path / "light" / name).read_bytes() == (
+            tmp_path / "message" / name
+        ).read_bytes()
 
 
 def test_bus_carries_both_kinds_by_reference():

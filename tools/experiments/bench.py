@@ -6,8 +6,10 @@ rtol 1e-6); numba's compilation time is reported on its own line, not in the run
 
 ``lta bench loop``: the closed loop (firmware + plant) on the default scenario
 (``plant_sim/scenarios/paper.toml``, extended to 600 s), in lockstep: simulated seconds per wall
-second in one process (the in-process bus; its baseline the same loop over python-can's
-``virtual`` bus, which it replaced) and as two processes over each embedded hub, the relay
+second in one process (the in-process bus with its light frames; its baselines the same
+loop over python-can's ``virtual`` bus, which it replaced, and over the in-process bus
+carrying ``can.Message`` frames, its path before the light frames) and as two processes
+over each embedded hub, the relay
 (``tools/rig/can_relay.py``, the default) and python-can-remote (its baseline), in the same
 run, with the CPU time of the hub process, of the firmware and plant processes and of the
 launcher (which records the trace) per simulated second (wall time is the machine's load
@@ -180,6 +182,11 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir) -> dict:
         # the baseline: the same loop over python-can's virtual bus (what the in-process
         # bus replaced), with the lean per-tick path of both sides all the same
         v = run_in_process(sc, values, out_dir / "inproc-virtual", duration=duration, bus="virtual")
+        # and the in-process bus carrying python-can's can.Message frames (its path before
+        # the light frames, tools/rig/inproc_bus.Frame)
+        mm = run_in_process(
+            sc, values, out_dir / "inproc-message", duration=duration, bus="inproc-message"
+        )
         inproc = {
             "sim_seconds": duration,
             "wall_seconds": r["wall_seconds"],
@@ -187,6 +194,12 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir) -> dict:
             "virtual_bus_wall_seconds": v["wall_seconds"],
             "virtual_bus_x_realtime": v["x_realtime"],
             "virtual_bus_truth_identical": (out_dir / "inproc-virtual" / "truth.csv").read_bytes()
+            == (out_dir / "inproc" / "truth.csv").read_bytes(),
+            "message_frames_wall_seconds": mm["wall_seconds"],
+            "message_frames_x_realtime": mm["x_realtime"],
+            "message_frames_truth_identical": (
+                out_dir / "inproc-message" / "truth.csv"
+            ).read_bytes()
             == (out_dir / "inproc" / "truth.csv").read_bytes(),
         }
         hubs = {kind: _hub_run(kind, sc_path, out_dir, duration, gains) for kind in BENCH_HUBS}
@@ -321,6 +334,12 @@ def format_loop(r: dict) -> str:
             f"  {'one process over python-can virtual (baseline)':50s} "
             f"{ip['virtual_bus_x_realtime']:11.1f} {ip['virtual_bus_wall_seconds']:8.1f}   "
             f"truth.csv identical: {'yes' if ip['virtual_bus_truth_identical'] else 'NO'}"
+        )
+    if "message_frames_x_realtime" in ip:
+        lines.append(
+            f"  {'one process, in-process bus, can.Message frames':50s} "
+            f"{ip['message_frames_x_realtime']:11.1f} {ip['message_frames_wall_seconds']:8.1f}   "
+            f"truth.csv identical: {'yes' if ip['message_frames_truth_identical'] else 'NO'}"
         )
     for kind, h in r["hubs"].items():
         goal = (
