@@ -94,6 +94,9 @@ class HilPlant:
 
     def __init__(self, scenario: Scenario, *, cmd_latency: int = 0):
         self.sc = scenario
+        # the scenario's derived timing, computed once (read several times a period)
+        self._period, self._spp = scenario.control_period, scenario.steps_per_period
+        self._slow_every = int(round(HEARTBEAT_PERIODS_S * scenario.control_rate))
         self.vehicle = load_vehicle(scenario.vehicle_file)
         w = scenario.wind
         self.trim = trim_for_scenario(self.vehicle, scenario)
@@ -152,7 +155,7 @@ class HilPlant:
 
     @property
     def t(self) -> float:
-        return self.k * self.sc.control_period
+        return self.k * self._period
 
     def active_faults(self, t: float) -> list[Fault]:
         """The scenario's faults active at time t (s): start <= t < end."""
@@ -172,8 +175,8 @@ class HilPlant:
         inj = self.injector
         if inj is not None:
             inj.begin_period(self)
-        step_idx = self.k * self.sc.steps_per_period
-        slow = self.k % int(round(HEARTBEAT_PERIODS_S * self.sc.control_rate)) == 0
+        step_idx = self.k * self._spp
+        slow = self.k % self._slow_every == 0
         names = SLOW_SENSOR_FRAMES if slow else SENSOR_FRAMES
         if inj is None:
             # The lean path: one compiled reading, each frame's values picked by index.
@@ -237,7 +240,7 @@ class HilPlant:
     def _turn_base(self) -> None:
         """Advance the turntable one period; a turned base moves the winches with it."""
         tt = self.turntable
-        tt.step(self.t, self.sc.control_period)
+        tt.step(self.t, self._period)
         if tt.heading != self._heading_applied:  # a base at rest leaves prm untouched
             self.prm[vp.P_BASE_HEADING] = tt.heading
             self.prm[vp.P_WINCH_NED : vp.P_WINCH_NED + 9] = vp.winch_points_ned(
@@ -273,27 +276,28 @@ class HilPlant:
 
     def advance(self) -> np.ndarray:
         """Apply due commands, integrate one control period; returns the tensions."""
+        t = self.t
         while self.pending and self.pending[0][0] <= self.k:
             _, node, rps = self.pending.popleft()
-            self.drives[node - 1].set_input_vel(rps, self.t)
+            self.drives[node - 1].set_input_vel(rps, t)
         self._turn_base()
         slip = None
         for i, d in enumerate(self.drives):
-            self.ucmd[i] = d.update(self.t) / self.rev_per_metre
+            self.ucmd[i] = d.update(t) / self.rev_per_metre
             if self.injector is not None:
-                v = self.injector.line_slip(self.t, i)
+                v = self.injector.line_slip(t, i)
                 if v is not None:  # tether_slack / tether_overload
                     slip = np.zeros(3) if slip is None else slip
                     slip[i] = v
         h = self.sc.plant_step
-        base = self.k * self.sc.steps_per_period
+        base = self.k * self._spp
         if slip is None:  # the period's steps in one compiled call
             self.x = rk4_steps(
-                self.x, self.ucmd, self.wind, base, self.sc.steps_per_period, self.prm, h
+                self.x, self.ucmd, self.wind, base, self._spp, self.prm, h
             )
             self.k += 1
             return self.tension_true
-        for j in range(self.sc.steps_per_period):
+        for j in range(self._spp):
             self.x = rk4_step(self.x, self.ucmd, self.wind[base + j], self.prm, h)
             if slip is not None:
                 # The line slips on the drum: the unstretched length moves, the drum (and
@@ -328,6 +332,8 @@ class PlantNode:
         self.lockstep = lockstep  # real time: commands come at the firmware's own pace
         self.plant = HilPlant(scenario, cmd_latency=cmd_latency)
         self.sc = scenario
+        self._period, self._spp = scenario.control_period, scenario.steps_per_period
+        self._flush_every = int(round(scenario.control_rate))
         self.frames: list = []
         self.answered_nodes: set[int] = set()
         # Answers to re-sent syncs. The firmware answers every copy of a sync frame it
@@ -456,12 +462,12 @@ class PlantNode:
             self.answered_once = True
             return
         missing = sorted({1, 2, 3} - self.answered_nodes)
-        t = k * self.sc.control_period
+        t = k * self._period
         if missing:
             if self._gap is None:
                 self._gap = {"start_s": t, "end_s": t, "periods": 0, "winches": missing}
                 self.command_gaps.append(self._gap)
-            self._gap["end_s"] = t + self.sc.control_period
+            self._gap["end_s"] = t + self._period
             self._gap["periods"] += 1
             self._gap["winches"] = sorted(set(self._gap["winches"]) | set(missing))
         else:
@@ -478,14 +484,14 @@ class PlantNode:
             self._file.write(
                 TRUTH_ROW
                 % (
-                    k * self.sc.control_period,
+                    k * self._period,
                     *x_prev.tolist(),
                     *tension.tolist(),
                     *p.ucmd.tolist(),
-                    p.wind[k * self.sc.steps_per_period, 0],
+                    p.wind[k * self._spp, 0],
                 )
             )
-            if k % int(round(self.sc.control_rate)) == 0:
+            if k % self._flush_every == 0:
                 self._file.flush()  # a killed plant leaves its rows up to the last second
 
     def close(self) -> None:
@@ -495,7 +501,7 @@ class PlantNode:
 
     def summary(self, wall: float) -> dict:
         p = self.plant
-        sim = p.k * self.sc.control_period
+        sim = p.k * self._period
         return {
             "periods": p.k,
             "sim_seconds": sim,
