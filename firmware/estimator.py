@@ -279,7 +279,8 @@ class Estimator:
         if self.base_turn != 0.0:  # the winches turn with the base
             c, s = math.cos(self.base_turn), math.sin(self.base_turn)
             winch = winch @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-        pos = np.array([self.pos_f[0], self.pos_f[1], -self.h])
+        pos_f = self.pos_f
+        pos = np.array((pos_f[0], pos_f[1], -self.h))
         fresh = np.array(
             [seen is not None and (t_us - seen) * 1e-6 <= stale for seen in self.tension_t_us]
         )
@@ -406,7 +407,14 @@ class Estimator:
         elif self.gnss_fallback:
             pass  # position held: the taut tethers hold the shroud
         elif age_pos <= stale:
-            pos.correct(dt, self.v_ned[:2], self.pos_ne, alt_tc)
+            # pos.correct(dt, v_ned[:2], pos_ne, tc) element by element on Python floats:
+            # numpy's elementwise operations, in the same order, bit for bit
+            v = pos.value
+            v0, v1 = v.tolist()
+            r0, r1, _ = self.v_ned.tolist()
+            m0, m1 = self.pos_ne.tolist()
+            v[0] = v0 + dt * (r0 + (m0 - v0) / alt_tc)
+            v[1] = v1 + dt * (r1 + (m1 - v1) / alt_tc)
         else:
             pos.coast(dt, self.v_ned[:2])
         # Velocities and rates feed the LQR directly: a first-order low-pass (EST_RATE_TC)

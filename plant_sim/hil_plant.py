@@ -185,9 +185,9 @@ class HilPlant:
             pack, mcs, n_sensors = self._plan(codec, names)
             payloads = pack(vals)  # the sensor frames, then the three encoder estimates
             make = codec.make_frame
-            msgs = [make(mcs[i], payloads[i]) for i in range(n_sensors)]
+            frames = [make(mc, d) for mc, d in zip(mcs, payloads, strict=True)]
+            msgs, enc_frames = frames[:n_sensors], frames[n_sensors:]
             self.tension_true = np.array(vals[V_TENSION_TRUE : V_TENSION_TRUE + 3])
-            enc_frames = [make(mcs[n_sensors + i], payloads[n_sensors + i]) for i in range(3)]
         else:
             reading = self.sensors.read(self.x, self.ucmd, self.wind[step_idx])
             self.last_reading = reading

@@ -55,3 +55,27 @@ def test_tick_constants_follow_a_parameter_change():
     again = est._tick_constants(0.01)
     assert again is not first and again[2] == store["EST_ALT_TC"]
     assert est._tick_constants(0.02)[1] == min(1.0, 0.02 / store["FS_REF_TC"])
+
+
+def test_position_filter_step_is_the_numpy_correction():
+    """The horizontal position's complementary-filter step, written out on floats in
+    ``Estimator.update``, against :meth:`ComplementaryFilter.correct` on the arrays."""
+    from firmware.filters import ComplementaryFilter
+
+    rng = np.random.default_rng(16)
+    est = Estimator(ParamStore())
+    for _ in range(2000):
+        v, r = rng.normal(0.0, 100.0, 2), rng.normal(0.0, 3.0, 3)
+        m, dt, tc = v + rng.normal(0.0, 0.1, 2), 0.01, float(rng.uniform(0.1, 10.0))
+        f = ComplementaryFilter()
+        f.value = v.copy()
+        f.correct(dt, r[:2], m, tc)
+        est.pos_filter.value = v.copy()
+        est.v_ned[:], est.pos_ne[:] = r, m
+        w = est.pos_filter.value
+        v0, v1 = w.tolist()
+        r0, r1, _ = est.v_ned.tolist()
+        m0, m1 = est.pos_ne.tolist()
+        w[0] = v0 + dt * (r0 + (m0 - v0) / tc)  # the lines of Estimator.update
+        w[1] = v1 + dt * (r1 + (m1 - v1) / tc)
+        assert w.tobytes() == f.value.tobytes()
