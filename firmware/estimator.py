@@ -62,6 +62,7 @@ taut tethers hold the shroud; vertical speed from the altimeter frame).
 from __future__ import annotations
 
 import math
+from math import isfinite
 
 import numpy as np
 
@@ -69,6 +70,7 @@ from .filters import ComplementaryFilter, KinematicReference
 from .jit import jit
 
 SOURCES = ("imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel", "enc1", "enc2", "enc3")
+_ENC_SOURCES = SOURCES[5:]
 #: Consecutive control periods with more than one gyro frame each after which the attitude
 #: reference is started again from the AHRS (module docstring). Jitter alone cannot bring
 #: two frames a period for three periods running: on average one frame comes per period.
@@ -105,7 +107,9 @@ class Estimator:
         self.att_meas = np.zeros(3)
         self.alt_vz = 0.0  # the altimeter frame's own vertical speed, m/s (up)
         # Failsafe references, innovations and fallbacks (module docstring).
-        self.att_reference = KinematicReference(self._propagate_by, _attitude_innovation)
+        self.att_reference = KinematicReference(
+            self._propagate_by, _attitude_innovation, _attitude_correct
+        )
         self.alt_reference = KinematicReference(_integrate, _difference)
         self.att_fallback = False
         self._rate_frames = 0  # gyro frames since the last update
@@ -118,6 +122,7 @@ class Estimator:
         self.len_correction = np.zeros(3)  # m, geometric minus encoder length, filtered
         self.len_correction_ref = np.zeros(3)  # m, the correction, slowly (FS_SLIP_TC)
         self._geometry = self._read_geometry(params)
+        self._tick_key, self._tick = None, None  # _tick_constants' cache
         self.base_turn = 0.0  # rad, the base's turn from its heading at encoder zero
         self.last_turntable_us = None
         # stand-ins for body_and_lengths' arguments that a period does not use
@@ -130,39 +135,56 @@ class Estimator:
                          0.0, 0.0, 1.0, z33, z3, np.ones(3, dtype=bool))  # fmt: skip
 
     # ----------------------------------------------------------------- frame inputs
-    def _accept(self, source: str, t_us: int, *values) -> bool:
-        if not _finite(*values):
-            self.rejected += 1
-            return False
-        self.last[source] = t_us
-        return True
-
+    # The frame inputs below are the per-frame path: _accept's test and bookkeeping
+    # written out in each (a frame with a non-finite value is counted and ignored).
     def on_attitude(self, t_us, roll, pitch, yaw):
-        if self._accept("imu_att", t_us, roll, pitch, yaw):
-            self.att_meas[:] = (roll, pitch, yaw)
+        if isfinite(roll) and isfinite(pitch) and isfinite(yaw):
+            self.last["imu_att"] = t_us
+            m = self.att_meas
+            m[0], m[1], m[2] = roll, pitch, yaw
+        else:
+            self.rejected += 1
 
     def on_rates(self, t_us, p, q, r):
-        if self._accept("imu_rate", t_us, p, q, r):
-            self.rate[:] = (p, q, r)
+        if isfinite(p) and isfinite(q) and isfinite(r):
+            self.last["imu_rate"] = t_us
+            m = self.rate
+            m[0], m[1], m[2] = p, q, r
             self._rate_frames += 1
+        else:
+            self.rejected += 1
 
     def on_altitude(self, t_us, altitude, climb_rate):
-        if self._accept("alt", t_us, altitude, climb_rate):
+        if isfinite(altitude) and isfinite(climb_rate):
+            self.last["alt"] = t_us
             self.alt_meas = altitude
             self.alt_vz = climb_rate
+        else:
+            self.rejected += 1
 
     def on_gnss_position(self, t_us, north, east):
-        if self._accept("gnss_pos", t_us, north, east):
-            self.pos_ne[:] = (north, east)
+        if isfinite(north) and isfinite(east):
+            self.last["gnss_pos"] = t_us
+            m = self.pos_ne
+            m[0], m[1] = north, east
+        else:
+            self.rejected += 1
 
     def on_gnss_velocity(self, t_us, vn, ve, vd):
-        if self._accept("gnss_vel", t_us, vn, ve, vd):
-            self.v_ned[:] = (vn, ve, vd)
+        if isfinite(vn) and isfinite(ve) and isfinite(vd):
+            self.last["gnss_vel"] = t_us
+            m = self.v_ned
+            m[0], m[1], m[2] = vn, ve, vd
+        else:
+            self.rejected += 1
 
     def on_encoder(self, t_us, winch: int, pos_rev, vel_rps):
-        if self._accept(f"enc{winch + 1}", t_us, pos_rev, vel_rps):
+        if isfinite(pos_rev) and isfinite(vel_rps):
+            self.last[_ENC_SOURCES[winch]] = t_us
             self.enc_pos[winch] = pos_rev
             self.enc_vel[winch] = vel_rps
+        else:
+            self.rejected += 1
 
     def on_turntable(self, t_us, pos_rev, vel_rps):
         """The turntable encoder: the base's turn from encoder zero (rad, clockwise)."""
@@ -212,24 +234,53 @@ class Estimator:
         winch = np.array([[p[f"WNCH_POS{i}_{a}"] for a in "NED"] for i in (1, 2, 3)], float)
         return attach, winch, ea
 
+    def _tick_constants(self, dt: float) -> tuple:
+        """What :meth:`update` derives from the parameters, for a period of ``dt`` s:
+        (stale s, reference gain, EST_ALT_TC, rate low-pass gain, metres per drum rev,
+        encoder-zero lengths (3,), slip reference gain, EST_LEN_DB, FS_TENS_MIN,
+        EST_LEN_TC). Made again whenever a parameter has changed (``ParamStore.version``;
+        every period for parameters without one)."""
+        p = self.p
+        version = getattr(p, "version", None)
+        key = (version, dt)
+        if version is not None and key == self._tick_key:
+            return self._tick
+        rate_tc = p["EST_RATE_TC"]
+        self._tick = (
+            p["EST_STALE_MS"] * 1e-3,
+            min(1.0, dt / p["FS_REF_TC"]),
+            p["EST_ALT_TC"],
+            min(1.0, dt / rate_tc) if rate_tc > 0 else 1.0,
+            2.0 * math.pi * p["WNCH_DRUM_R"] / p["WNCH_GEAR"],
+            np.array([p[f"WNCH_LEN0_{i + 1}"] for i in range(3)]),
+            min(1.0, dt / p["FS_SLIP_TC"]),
+            p["EST_LEN_DB"],
+            p["FS_TENS_MIN"],
+            p["EST_LEN_TC"],
+        )
+        self._tick_key = key
+        return self._tick
+
     def _length_inputs(self, t_us: int, dt: float):
         """What :func:`body_and_lengths` needs to pull each taut line's correction toward
         its geometric length (module docstring): (gain, winches (3, 3) NED as the base
         is turned, shroud position NED (3,), lines with a fresh load cell (3,)), or None
         when no line is corrected this period."""
-        tc = self.p["EST_LEN_TC"]
+        consts = self._tick_constants(dt)
+        tc = consts[9]
         if self._geometry is None or tc <= 0.0 or self.h is None or self.pos_f is None:
             return None
         if self.att_fallback or self.alt_fallback or self.gnss_fallback:
             return None
-        stale = self.p["EST_STALE_MS"] * 1e-3
-        if max(self.age_s(s, t_us) for s in ("imu_att", "alt", "gnss_pos")) > stale:
+        stale = consts[0]
+        if max(self._ages(t_us, "imu_att", "alt", "gnss_pos")) > stale:
             return None
         _, winch, _ = self._geometry
         if self.base_turn != 0.0:  # the winches turn with the base
             c, s = math.cos(self.base_turn), math.sin(self.base_turn)
             winch = winch @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-        pos = np.array([self.pos_f[0], self.pos_f[1], -self.h])
+        pos_f = self.pos_f
+        pos = np.array((pos_f[0], pos_f[1], -self.h))
         fresh = np.array(
             [seen is not None and (t_us - seen) * 1e-6 <= stale for seen in self.tension_t_us]
         )
@@ -270,6 +321,11 @@ class Estimator:
         """Last altimeter innovation (altimeter minus the vertical speed's reference), m."""
         return self.alt_reference.innov
 
+    def _ages(self, t_us: int, *sources: str) -> list[float]:
+        """:meth:`age_s` of each of ``sources``, in one call."""
+        last = self.last
+        return [math.inf if last[s] is None else (t_us - last[s]) * 1e-6 for s in sources]
+
     def age_s(self, source: str, t_us: int) -> float:
         last = self.last[source]
         return math.inf if last is None else (t_us - last) * 1e-6
@@ -288,16 +344,20 @@ class Estimator:
 
     def update(self, t_us: int, dt: float) -> np.ndarray:
         """Advance the estimate to ``t_us`` (one control period ``dt`` s); returns x (18,)."""
-        stale = self.p["EST_STALE_MS"] * 1e-3
-        att_fresh = self.age_s("imu_att", t_us) <= stale
+        stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, _ = (
+            self._tick_constants(dt)
+        )
+        age_att, age_rate, age_alt, age_pos, age_vel = self._ages(
+            t_us, "imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel"
+        )
+        att_fresh = age_att <= stale
         if att_fresh and not self.att_fallback:
             self.att[:] = self.att_meas
         else:
             # Dead-reckon the attitude on the rates (eqs. 1-3).
             self._propagate(self.att, dt)
         # Failsafe reference: the gyros' attitude, pulled slowly toward the AHRS.
-        ref_tc = self.p["FS_REF_TC"]
-        rates_fresh = self.age_s("imu_rate", t_us) <= stale
+        rates_fresh = age_rate <= stale
         self._burst = self._burst + 1 if self._rate_frames > 1 else 0
         self._rate_frames = 0
         # Without both the AHRS and the gyros, or with gyro frames of more than one instant
@@ -307,19 +367,19 @@ class Estimator:
         self.att_reference.update(
             dt, self.rate, self.att_meas, fresh=att_fresh,
             inputs_ok=both and self._burst < BURST_PERIODS, restart_ok=both,
-            gain=min(1.0, dt / ref_tc), hold=self.att_fallback,
+            gain=ref_gain, hold=self.att_fallback,
         )  # fmt: skip
-        alt_fresh = self.alt_meas is not None and self.age_s("alt", t_us) <= stale
-        if self.gnss_fallback or self.age_s("gnss_vel", t_us) > stale:
+        alt_fresh = self.alt_meas is not None and age_alt <= stale
+        if self.gnss_fallback or age_vel > stale:
             v_up = self.alt_vz if alt_fresh else 0.0
         else:
             v_up = -self.v_ned[2]
-        vel_fresh = self.age_s("gnss_vel", t_us) <= stale
+        vel_fresh = age_vel <= stale
         # No vertical speed at all (the bus silent): the reference restarts from the
         # altimeter when it is back.
         self.alt_reference.update(
             dt, v_up, self.alt_meas, fresh=alt_fresh, inputs_ok=alt_fresh or vel_fresh,
-            restart_ok=alt_fresh, gain=min(1.0, dt / ref_tc), hold=self.alt_fallback,
+            restart_ok=alt_fresh, gain=ref_gain, hold=self.alt_fallback,
         )  # fmt: skip
         alt = self.alt_filter
         if alt.value is None:
@@ -328,14 +388,14 @@ class Estimator:
             if self.alt_meas is not None:
                 alt.start(self.alt_meas)
         elif self.alt_fallback:
-            vel_ok = self.age_s("gnss_vel", t_us) <= stale or alt_fresh
+            vel_ok = age_vel <= stale or alt_fresh
             if not vel_ok and self._fallback_ratio is not None:
                 h0, L0 = self._fallback_ratio
                 alt.value = h0 * float(np.mean(self.x[12:15])) / L0
             else:
                 alt.coast(dt, v_up)
         elif alt_fresh:
-            alt.correct(dt, v_up, self.alt_meas, self.p["EST_ALT_TC"])
+            alt.correct(dt, v_up, self.alt_meas, alt_tc)
         else:
             alt.coast(dt, v_up)
         # Horizontal position: the same complementary filter as the altitude (GNSS position
@@ -346,16 +406,20 @@ class Estimator:
                 pos.start(self.pos_ne)
         elif self.gnss_fallback:
             pass  # position held: the taut tethers hold the shroud
-        elif self.age_s("gnss_pos", t_us) <= stale:
-            pos.correct(dt, self.v_ned[:2], self.pos_ne, self.p["EST_ALT_TC"])
+        elif age_pos <= stale:
+            # pos.correct(dt, v_ned[:2], pos_ne, tc) element by element on Python floats:
+            # numpy's elementwise operations, in the same order, bit for bit
+            v = pos.value
+            v0, v1 = v.tolist()
+            r0, r1, _ = self.v_ned.tolist()
+            m0, m1 = self.pos_ne.tolist()
+            v[0] = v0 + dt * (r0 + (m0 - v0) / alt_tc)
+            v[1] = v1 + dt * (r1 + (m1 - v1) / alt_tc)
         else:
             pos.coast(dt, self.v_ned[:2])
         # Velocities and rates feed the LQR directly: a first-order low-pass (EST_RATE_TC)
         # keeps sensor noise out of the winch commands at the cost of a short lag.
-        a = min(1.0, dt / self.p["EST_RATE_TC"]) if self.p["EST_RATE_TC"] > 0 else 1.0
         v_ned = self.v_ned if not self.gnss_fallback else np.array([0.0, 0.0, -v_up])
-        metres_per_rev = 2.0 * math.pi * self.p["WNCH_DRUM_R"] / self.p["WNCH_GEAR"]
-        lu0 = np.array([self.p[f"WNCH_LEN0_{i + 1}"] for i in range(3)])
         lengths = self._length_inputs(t_us, dt)
         geometry = self._geometry
         correct = lengths is not None
@@ -368,9 +432,8 @@ class Estimator:
             self.att, v_ned, self.rate, a, not self.filtered_once, self.v_body_f, self.rate_f,
             self.x, self.h if have_pos else 0.0, self.pos_f if have_pos else self._no_pos,
             have_pos, self.enc_pos, self.enc_vel, lu0, metres_per_rev, self.len_correction,
-            self.len_correction_ref, min(1.0, dt / self.p["FS_SLIP_TC"]), correct,
-            geometry[0], geometry[2], self.tension, self.p["EST_LEN_DB"],
-            self.p["FS_TENS_MIN"], *lengths,
+            self.len_correction_ref, slip_gain, correct,
+            geometry[0], geometry[2], self.tension, len_db, tens_min, *lengths,
         )  # fmt: skip
         self.filtered_once = True
         return self.x.copy()
@@ -383,19 +446,35 @@ class Estimator:
 
     def _propagate(self, att: np.ndarray, dt: float) -> None:
         """Advance Euler angles ``att`` in place by the measured body rates (eqs. 1-3)."""
-        phi, theta = att[0], att[1]
-        p, q, r = self.rate
-        att[0] += dt * (p + (q * math.sin(phi) + r * math.cos(phi)) * math.tan(theta))
-        att[1] += dt * (q * math.cos(phi) - r * math.sin(phi))
-        att[2] += dt * (q * math.sin(phi) + r * math.cos(phi)) / math.cos(theta)
+        # Python floats, not numpy scalars: the same operations, in the same order
+        phi, theta = float(att[0]), float(att[1])
+        p, q, r = self.rate.tolist()
+        sf, cf = math.sin(phi), math.cos(phi)
+        turn = q * sf + r * cf
+        att[0] += dt * (p + turn * math.tan(theta))
+        att[1] += dt * (q * cf - r * sf)
+        att[2] += dt * turn / math.cos(theta)
 
 
 def _attitude_innovation(measured: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:
     """AHRS minus the gyros' reference: its size max(|roll|, |pitch|) and the difference
     (yaw wrapped to +-pi, as the AHRS wraps it)."""
-    d = measured - ref
-    d[2] = math.remainder(d[2], 2.0 * math.pi)
-    return max(abs(d[0]), abs(d[1])), d
+    m0, m1, m2 = measured.tolist()
+    r0, r1, r2 = ref.tolist()
+    d0, d1 = m0 - r0, m1 - r1  # Python floats: numpy's elementwise difference, bit for bit
+    d = np.array((d0, d1, math.remainder(m2 - r2, 2.0 * math.pi)))
+    return max(abs(d0), abs(d1)), d
+
+
+def _attitude_correct(ref: np.ndarray, measured: np.ndarray, gain: float, hold: bool) -> float:
+    """:func:`_attitude_innovation` and the reference's correction ``ref += d * gain``
+    (unless ``hold``), in place, on Python floats: the same operations, bit for bit."""
+    m0, m1, m2 = measured.tolist()
+    r0, r1, r2 = ref.tolist()
+    d0, d1, d2 = m0 - r0, m1 - r1, math.remainder(m2 - r2, 2.0 * math.pi)
+    if not hold:
+        ref[0], ref[1], ref[2] = r0 + d0 * gain, r1 + d1 * gain, r2 + d2 * gain
+    return max(abs(d0), abs(d1))
 
 
 def _integrate(value: float, dt: float, rate: float) -> float:

@@ -88,6 +88,10 @@ FRAME_SOURCE = {
 CLEAR_RETRY_US = 500_000  # a drive's error is cleared at most every 0.5 s
 TURNTABLE_RATE_HZ = 10.0  # the base turns at a few deg/s: 10 Hz is plenty
 GC_RATE_HZ = 1.0  # the loop's garbage collection: a slow slot, as a firmware's idle task
+#: One row of ``firmware_log.csv`` in one formatting operation: exactly the bytes
+#: ``csv.writer`` wrote for the row of ``f"{v:.4f}"``-style strings and the mode and armed
+#: integers (no field needs quoting; the writer's line end is "\r\n").
+LOG_ROW = "%.3f,%d,%d,%.4f,%.6f,%.6f,%.4f,%.6f,%.6f,%.5f,%.5f,%.5f,%.3f,%.4f,%.4f,%.4f\r\n"
 
 
 @dataclass
@@ -376,8 +380,61 @@ class FlightController:
         table = {}
         for name, mc in self.codec.compiled.items():
             h = handlers.get(name, self._ignore)
-            table[(mc.frame_id, mc.is_extended)] = (mc, h, name in FREEZE_CHECKED)
+            path = self._frame_path(mc, h, name in FREEZE_CHECKED)
+            table[(mc.frame_id, mc.is_extended)] = (path, mc.length)
         return table
+
+    def _frame_path(self, mc, handler, frozen_check: bool):
+        """The whole per-frame path of one message, made once: decode, then the sync, the
+        link-cut switch, or (the vehicle's frames) the range and freeze checks, the
+        failsafes' frame hook and the handler."""
+        unpack, name = mc.unpack, mc.name
+        if name == "Plant_Sync":
+
+            def sync(msg):
+                values = unpack(msg.data)
+                if not self.realtime:
+                    self.on_sync(int(values[0]), int(values[1]))
+
+            return sync
+        if name == "Rig_Link_Cut":
+
+            def link_cut(msg):
+                values = unpack(msg.data)
+                if self.mavlink is not None:
+                    self.mavlink.set_cut(bool(values[0]))
+
+            return link_cut
+        hook = self.fs.vehicle_frame_hook(name)
+        if not frozen_check:
+
+            def vehicle(msg):
+                values = unpack(msg.data)
+                t = self.now_us if not self.realtime else int(time.monotonic() * 1e6)
+                hook(t)
+                handler(t, values)
+
+            return vehicle
+        plausible, in_range = self._plausible, mc.in_range_values
+        source, last_bytes, why = FRAME_SOURCE.get(name), self._last_bytes, self.sensor_why
+
+        def sensor(msg):
+            data = msg.data
+            values = unpack(data)
+            t = self.now_us if not self.realtime else int(time.monotonic() * 1e6)
+            data = bytes(data)
+            last = last_bytes.get(name)
+            if (last is not None and last[0] == data) or not in_range(*values):
+                if not plausible(mc, values, data, t):  # the whole check, and its counts
+                    return
+            else:  # what _plausible does for a frame in range and with new bytes
+                last_bytes[name] = (data, t)
+                if source:
+                    why[source] = "silent"
+            hook(t)
+            handler(t, values)
+
+        return sensor
 
     @staticmethod
     def _ignore(t_us: int, values) -> None:
@@ -386,38 +443,21 @@ class FlightController:
     def on_frame(self, msg) -> None:
         self.counters.frames += 1
         entry = self._dispatch.get((msg.arbitration_id, bool(msg.is_extended_id)))
-        try:
-            if entry is None:
+        if (
+            entry is None or msg.is_error_frame or msg.is_remote_frame or msg.is_fd
+            or len(msg.data) != entry[1] or msg.dlc != entry[1]
+        ):  # fmt: skip
+            try:
                 self.codec.classify(msg)  # raises the frame's error
-            mc, handler, frozen_check = entry
-            if (
-                msg.is_error_frame or msg.is_remote_frame or msg.is_fd
-                or len(msg.data) != mc.length or msg.dlc != mc.length
-            ):  # fmt: skip
-                self.codec.classify(msg)
-        except UnknownFrame:
-            self.counters.unknown_frames += 1
-            self.fs.on_junk_frame()
-            return
-        except (BadFrame, CanDatabaseError):
-            self.counters.bad_frames += 1
-            self.fs.on_junk_frame()
-            return
-        values = mc.unpack(msg.data)
-        t = self.now_us if not self.realtime else int(time.monotonic() * 1e6)
-        name = mc.name
-        if name == "Plant_Sync":
-            if not self.realtime:
-                self.on_sync(int(values[0]), int(values[1]))
-            return
-        if name == "Rig_Link_Cut":
-            if self.mavlink is not None:
-                self.mavlink.set_cut(bool(values[0]))
-            return
-        if frozen_check and not self._plausible(mc, values, bytes(msg.data), t):
-            return
-        self.fs.on_vehicle_frame(name, t)
-        handler(t, values)
+            except UnknownFrame:
+                self.counters.unknown_frames += 1
+                self.fs.on_junk_frame()
+                return
+            except (BadFrame, CanDatabaseError):
+                self.counters.bad_frames += 1
+                self.fs.on_junk_frame()
+                return
+        entry[0](msg)
 
     def _on_anemometer(self, t_us: int, v) -> None:
         w = v[0]
@@ -450,17 +490,16 @@ class FlightController:
         has not stood still for FS_FRZ_TMO (a real sensor's noise always moves it)."""
         name = mc.name
         source = FRAME_SOURCE.get(name)
-        if not mc.in_range(values):  # also NaN
+        if not mc.in_range_values(*values):  # also NaN
             self.counters.out_of_range += 1
             if source:
                 sg, v = mc.out_of_range(values)
                 self.sensor_why[source] = f"out of range ({sg} {v:g})"
             return False
-        frz = self.p["FS_FRZ_TMO"]
         last = self._last_bytes.get(name)
         if last is None or last[0] != data:
             self._last_bytes[name] = (data, t_us)
-        elif frz > 0 and (t_us - last[1]) * 1e-6 >= frz:
+        elif (frz := self.p["FS_FRZ_TMO"]) > 0 and (t_us - last[1]) * 1e-6 >= frz:
             self.counters.frozen_frames += 1
             if source:
                 self.sensor_why[source] = "frozen"
@@ -596,12 +635,19 @@ class FlightController:
 
     def _send_commands(self):
         live = self.armed and self.mode != STANDBY
+        frames = []
         for i in range(3):
             v = self.commands[i] if live and i not in self.fs.idle_winches else 0.0
             self.line_speed_sent[i] = v
             rps = v / self.metres_per_rev
-            self.bus.send(self.codec.frame(self._input_vel[i], rps, 0.0))
-            self.counters.commands_sent += 1
+            frames.append(self.codec.frame(self._input_vel[i], rps, 0.0))
+        send_all = getattr(self.bus, "send_all", None)  # a bus that sends several at once
+        if send_all is not None:
+            send_all(frames)
+        else:
+            for m in frames:
+                self.bus.send(m)
+        self.counters.commands_sent += 3
 
     def _drive_task(self, now_us: int) -> None:
         for i, d in enumerate(self.drives):
@@ -727,13 +773,14 @@ class FlightController:
     def _drive_track_inputs(self, now_us: int) -> DriveTrackInputs:
         """What the failsafes' drive-tracking monitor reads each control tick."""
         est, mpr = self.est, self.metres_per_rev
+        v0, v1, v2 = est.enc_vel.tolist()  # Python floats: the same products
         return DriveTrackInputs(
             now_us=now_us,
             armed=self.armed,
-            drive_state=tuple(d.state for d in self.drives),
-            encoder_age_s=tuple(est.age_s(f"enc{i + 1}", now_us) for i in range(3)),
-            line_speed=tuple(est.enc_vel[i] * mpr for i in range(3)),
-            line_speed_sent=tuple(self.line_speed_sent),
+            drive_state=tuple([d.state for d in self.drives]),
+            encoder_age_s=tuple(est._ages(now_us, "enc1", "enc2", "enc3")),
+            line_speed=(v0 * mpr, v1 * mpr, v2 * mpr),
+            line_speed_sent=tuple(self.line_speed_sent.tolist()),
         )
 
     def _apply_failsafe(self, actions: FailsafeActions) -> None:
@@ -796,22 +843,13 @@ class FlightController:
             self.log_file.flush()  # a killed process leaves its log up to the last second
         sp = self.setpoint or (math.nan,) * 3
         h, th, ph = self.measured_outputs()
-        self.log_writer.writerow(
-            [
-                f"{now_us * 1e-6:.3f}",
-                self.mode,
-                int(self.armed),
-                f"{sp[0]:.4f}",
-                f"{sp[1]:.6f}",
-                f"{sp[2]:.6f}",
-                f"{h:.4f}",
-                f"{th:.6f}",
-                f"{ph:.6f}",
-                *(f"{c:.5f}" for c in self.commands.tolist()),
-                f"{self.wind_f or 0.0:.3f}",
-                *(f"{v:.4f}" for v in self.x_est[LINE_LENGTHS].tolist()),
-            ]
-        )
+        self.log_file.write(
+            LOG_ROW
+            % (
+                now_us * 1e-6, self.mode, int(self.armed), sp[0], sp[1], sp[2], h, th, ph,
+                *self.commands.tolist(), self.wind_f or 0.0, *self.x_est[LINE_LENGTHS].tolist(),
+            )
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ loops
     def run_lockstep(self, stop=lambda: False, idle_timeout_s: float | None = None) -> None:

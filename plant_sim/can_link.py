@@ -15,7 +15,7 @@ from pathlib import Path
 import can
 import cantools
 
-from firmware.can.codegen import CodegenError, MessageCodec, compile_database
+from firmware.can.codegen import CodegenError, MessageCodec, compile_database, compile_group
 
 from .errors import PlantError
 
@@ -87,8 +87,11 @@ class PlantCodec:
     """Encode and decode the DBC's frames (the codecs compiled from the DBC at load by
     :mod:`firmware.can.codegen`, byte for byte cantools'; saturating ranges)."""
 
-    def __init__(self, path: str | Path | None = None):
+    def __init__(self, path: str | Path | None = None, frame_type=None):
         path = Path(path) if path else DEFAULT_DBC
+        # The frames built: can.Message, or a transport's own light frame type taking
+        # (arbitration_id, is_extended_id, dlc, data) (the in-process bus's).
+        self.frame_type = frame_type
         try:
             self.db = cantools.database.load_file(str(path))
         except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
@@ -112,6 +115,11 @@ class PlantCodec:
             self.compiled["Turntable_Get_Encoder_Estimates"],
             self.compiled["Turntable_Heartbeat"],
         )
+        self.sync_codec = self.compiled["Plant_Sync"]
+        if self.sync_codec.signals != ("Sim_Time_us", "Frame_Counter"):
+            raise PlantCanError(
+                f"{path}: Plant_Sync's signals are not (Sim_Time_us, Frame_Counter)"
+            )
         self._sensor_codecs: dict[tuple[str, ...], list[MessageCodec]] = {}
 
     def sensor_codecs(self, names: tuple[str, ...]) -> list[MessageCodec]:
@@ -134,7 +142,28 @@ class PlantCodec:
             data = mc.pack_saturated(*values)
         except ValueError as exc:
             raise PlantCanError(str(exc)) from None
+        return self.make_frame(mc, data)
+
+    def make_frame(self, mc: MessageCodec, data: bytes):
+        """The frame (``frame_type``, or ``can.Message``) of message ``mc`` with payload
+        ``data``."""
+        if self.frame_type is not None:
+            return self.frame_type(mc.frame_id, mc.is_extended, len(data), data)
         return can.Message(arbitration_id=mc.frame_id, is_extended_id=mc.is_extended, data=data)
+
+    def group_packer(self, codecs: list[MessageCodec], picks: list[list[int]]):
+        """``pack(values) -> payloads`` of several messages at once (see
+        :func:`firmware.can.codegen.compile_group`; saturating, a NaN refused:
+        PlantCanError)."""
+        pack, _ = compile_group(codecs, picks)
+
+        def packer(values):
+            try:
+                return pack(values)
+            except ValueError as exc:
+                raise PlantCanError(str(exc)) from None
+
+        return packer
 
     def decode(self, msg: can.Message):
         """(name, signals) of a frame, or None (counted) for unknown, error or bad frames."""

@@ -52,7 +52,6 @@ import collections
 import csv
 import logging
 import math
-import operator
 import signal
 import sys
 import time
@@ -65,7 +64,7 @@ from .can_link import BUS_LOST_ERRORS, PlantCodec, close_bus, open_bus, turntabl
 from .drives import DriveEmulator
 from .errors import PlantError
 from .fault_injection import FIRMWARE_COMMANDS, Fault, FaultInjector
-from .integrator import rk4_step
+from .integrator import rk4_step, rk4_steps
 from .scenario import Scenario, load_scenario
 from .sensors import FRAME_SIGNALS, N_VALUES, V_ENCODERS, V_TENSION, V_TENSION_TRUE, SensorSuite
 from .state import STATE_NAMES, TETHER_NAMES
@@ -95,6 +94,9 @@ class HilPlant:
 
     def __init__(self, scenario: Scenario, *, cmd_latency: int = 0):
         self.sc = scenario
+        # the scenario's derived timing, computed once (read several times a period)
+        self._period, self._spp = scenario.control_period, scenario.steps_per_period
+        self._slow_every = int(round(HEARTBEAT_PERIODS_S * scenario.control_rate))
         self.vehicle = load_vehicle(scenario.vehicle_file)
         w = scenario.wind
         self.trim = trim_for_scenario(self.vehicle, scenario)
@@ -128,13 +130,12 @@ class HilPlant:
         self.last_reading = None  # the sensors' reading by name (fault injection only)
         self.tension_true = np.full(3, np.nan)  # the tensions of the last reading, N
         self._plans: dict = {}
-        self._encoder_picks = [
-            operator.itemgetter(V_ENCODERS + 2 * i, V_ENCODERS + 2 * i + 1) for i in range(3)
-        ]
 
-    def _plan(self, codec: PlantCodec, names: tuple[str, ...]) -> list:
-        """(compiled message, picker of its values in signal order from the reading of
-        :meth:`SensorSuite.values`) of each frame of ``names`` (made once per codec)."""
+    def _plan(self, codec: PlantCodec, names: tuple[str, ...]) -> tuple:
+        """(packer, messages, number of sensor messages): one generated function that
+        packs the frames of ``names`` and then the three drives' encoder estimates from
+        the reading of :meth:`SensorSuite.values` (:meth:`PlantCodec.group_packer`), and
+        the compiled messages of those payloads, in order (made once per codec)."""
         key = (id(codec), names)
         plan = self._plans.get(key)
         if plan is None:
@@ -144,15 +145,17 @@ class HilPlant:
             for n in range(3):
                 index[(f"LoadCell{n + 1}", "Tension")] = V_TENSION + n
                 index[(f"LoadCell{n + 1}", "Status")] = N_VALUES  # the 0 appended
-            plan = []
-            for mc in codec.sensor_codecs(names):
-                plan.append((mc, operator.itemgetter(*(index[(mc.name, s)] for s in mc.signals))))
-            self._plans[key] = plan
+            sensors = codec.sensor_codecs(names)
+            picks = [[index[(mc.name, s)] for s in mc.signals] for mc in sensors]
+            encoders = [enc for enc, _ in codec.drive_codecs]
+            picks += [[V_ENCODERS + 2 * i, V_ENCODERS + 2 * i + 1] for i in range(3)]
+            mcs = [*sensors, *encoders]
+            plan = self._plans[key] = (codec.group_packer(mcs, picks), mcs, len(sensors))
         return plan
 
     @property
     def t(self) -> float:
-        return self.k * self.sc.control_period
+        return self.k * self._period
 
     def active_faults(self, t: float) -> list[Fault]:
         """The scenario's faults active at time t (s): start <= t < end."""
@@ -172,22 +175,24 @@ class HilPlant:
         inj = self.injector
         if inj is not None:
             inj.begin_period(self)
-        step_idx = self.k * self.sc.steps_per_period
-        slow = self.k % int(round(HEARTBEAT_PERIODS_S * self.sc.control_rate)) == 0
+        step_idx = self.k * self._spp
+        slow = self.k % self._slow_every == 0
         names = SLOW_SENSOR_FRAMES if slow else SENSOR_FRAMES
         if inj is None:
             # The lean path: one compiled reading, each frame's values picked by index.
             vals = self.sensors.values(self.x, self.ucmd, self.wind[step_idx]).tolist()
             vals.append(0)  # the load cells' Status
-            frame = codec.frame
-            msgs = [frame(mc, *pick(vals)) for mc, pick in self._plan(codec, names)]
+            pack, mcs, n_sensors = self._plan(codec, names)
+            payloads = pack(vals)  # the sensor frames, then the three encoder estimates
+            make = codec.make_frame
+            frames = [make(mc, d) for mc, d in zip(mcs, payloads, strict=True)]
+            msgs, enc_frames = frames[:n_sensors], frames[n_sensors:]
             self.tension_true = np.array(vals[V_TENSION_TRUE : V_TENSION_TRUE + 3])
-            encoders = [pick(vals) for pick in self._encoder_picks]
         else:
             reading = self.sensors.read(self.x, self.ucmd, self.wind[step_idx])
             self.last_reading = reading
             self.tension_true = reading["_tension_true"]
-            encoders = reading["_encoders"]
+            encoders, enc_frames = reading["_encoders"], None
             msgs = []
             for name in names:
                 m = codec.encode(name, inj.sensor_values(t, name, reading[name]))
@@ -200,7 +205,7 @@ class HilPlant:
                 inj.drive_frames_silenced(2 if slow else 1)
                 continue
             enc, beat = codec.drive_codecs[i]
-            msgs.append(codec.frame(enc, *encoders[i]))
+            msgs.append(enc_frames[i] if enc_frames is not None else codec.frame(enc, *encoders[i]))
             if slow:
                 msgs.append(codec.frame(beat, d.error, d.state, 0, 0))
         msgs += self.turntable_frames(codec, slow)
@@ -235,7 +240,7 @@ class HilPlant:
     def _turn_base(self) -> None:
         """Advance the turntable one period; a turned base moves the winches with it."""
         tt = self.turntable
-        tt.step(self.t, self.sc.control_period)
+        tt.step(self.t, self._period)
         if tt.heading != self._heading_applied:  # a base at rest leaves prm untouched
             self.prm[vp.P_BASE_HEADING] = tt.heading
             self.prm[vp.P_WINCH_NED : vp.P_WINCH_NED + 9] = vp.winch_points_ned(
@@ -244,10 +249,8 @@ class HilPlant:
             self._heading_applied = tt.heading
 
     def sync_frame(self, codec: PlantCodec):
-        return codec.encode(
-            "Plant_Sync",
-            {"Sim_Time_us": int(round(self.t * 1e6)), "Frame_Counter": self.k % (1 << 24)},
-        )
+        # codec.encode("Plant_Sync", {...}) without the dict: the values in signal order
+        return codec.frame(codec.sync_codec, int(round(self.t * 1e6)), self.k % (1 << 24))
 
     def handle(self, name: str, sig: dict) -> int | None:
         """Apply one frame from the firmware; returns the node of a Set_Input_Vel."""
@@ -273,21 +276,28 @@ class HilPlant:
 
     def advance(self) -> np.ndarray:
         """Apply due commands, integrate one control period; returns the tensions."""
+        t = self.t
         while self.pending and self.pending[0][0] <= self.k:
             _, node, rps = self.pending.popleft()
-            self.drives[node - 1].set_input_vel(rps, self.t)
+            self.drives[node - 1].set_input_vel(rps, t)
         self._turn_base()
         slip = None
         for i, d in enumerate(self.drives):
-            self.ucmd[i] = d.update(self.t) / self.rev_per_metre
+            self.ucmd[i] = d.update(t) / self.rev_per_metre
             if self.injector is not None:
-                v = self.injector.line_slip(self.t, i)
+                v = self.injector.line_slip(t, i)
                 if v is not None:  # tether_slack / tether_overload
                     slip = np.zeros(3) if slip is None else slip
                     slip[i] = v
         h = self.sc.plant_step
-        base = self.k * self.sc.steps_per_period
-        for j in range(self.sc.steps_per_period):
+        base = self.k * self._spp
+        if slip is None:  # the period's steps in one compiled call
+            self.x = rk4_steps(
+                self.x, self.ucmd, self.wind, base, self._spp, self.prm, h
+            )
+            self.k += 1
+            return self.tension_true
+        for j in range(self._spp):
             self.x = rk4_step(self.x, self.ucmd, self.wind[base + j], self.prm, h)
             if slip is not None:
                 # The line slips on the drum: the unstretched length moves, the drum (and
@@ -314,12 +324,16 @@ class PlantNode:
         dbc: str | None = None,
         lockstep: bool = True,
         truth_every: int = 1,
+        frame_type=None,
     ):
-        self.codec = PlantCodec(dbc)
+        # frame_type: the frames' type, can.Message by default (PlantCodec)
+        self.codec = PlantCodec(dbc, frame_type=frame_type)
         self.truth_every = max(1, int(truth_every))  # a row every N periods (long soaks)
         self.lockstep = lockstep  # real time: commands come at the firmware's own pace
         self.plant = HilPlant(scenario, cmd_latency=cmd_latency)
         self.sc = scenario
+        self._period, self._spp = scenario.control_period, scenario.steps_per_period
+        self._flush_every = int(round(scenario.control_rate))
         self.frames: list = []
         self.answered_nodes: set[int] = set()
         # Answers to re-sent syncs. The firmware answers every copy of a sync frame it
@@ -334,6 +348,12 @@ class PlantNode:
         self.answered_once = False  # the firmware has answered a period (free run allowed)
         self.command_gaps: list[dict] = []  # stretches of periods a drive had no command
         self._gap = None
+        # frame id -> (compiled message, node, index of Input_Vel) of each winch's
+        # Set_Input_Vel: the lean path of :meth:`receive`
+        self._input_vel = {}
+        for n in (1, 2, 3):
+            mc = self.codec.compiled[f"Winch{n}_Set_Input_Vel"]
+            self._input_vel[mc.frame_id] = (mc, n, mc.signals.index("Input_Vel"))
         self.rows = None
         self._file = None
         if out_dir is not None:
@@ -359,10 +379,33 @@ class PlantNode:
 
     def resend(self, bus) -> None:
         self.copies += 1
+        send_all = getattr(bus, "send_all", None)  # the in-process bus: all at once
+        if send_all is not None:
+            send_all(self.frames)
+            return
         for m in self.frames:  # the same frames: nothing changes but time
             bus.send(m)
 
     def receive(self, msg) -> None:
+        vel = self._input_vel.get(msg.arbitration_id)
+        if (
+            vel is not None and self.plant.injector is None
+            and not (msg.is_error_frame or msg.is_remote_frame or msg.is_fd)
+            and msg.is_extended_id == vel[0].is_extended and len(msg.data) == vel[0].length
+        ):  # fmt: skip
+            # The lean path of a winch's Set_Input_Vel (the general one below, written out)
+            mc, n, i_vel = vel
+            if self.stale[n] > 0:
+                self.stale[n] -= 1
+                self.stale_commands += 1
+                return
+            self.received[n] += 1
+            p = self.plant
+            if not p.drives[n - 1].silent:
+                p.pending.append((p.k + p.cmd_latency, n, float(mc.unpack(msg.data)[i_vel])))
+                self.answered_nodes.add(n)
+                return
+            self.received[n] -= 1  # a silent drive: the general path, from the start
         dec = self.codec.decode(msg)
         if dec is None:
             return
@@ -415,13 +458,16 @@ class PlantNode:
 
     def _record_gap(self, k: int) -> None:
         """Extend or close the stretch of periods in which some drive had no command."""
+        if len(self.answered_nodes) == 3 and self._gap is None:  # every drive answered
+            self.answered_once = True
+            return
         missing = sorted({1, 2, 3} - self.answered_nodes)
-        t = k * self.sc.control_period
+        t = k * self._period
         if missing:
             if self._gap is None:
                 self._gap = {"start_s": t, "end_s": t, "periods": 0, "winches": missing}
                 self.command_gaps.append(self._gap)
-            self._gap["end_s"] = t + self.sc.control_period
+            self._gap["end_s"] = t + self._period
             self._gap["periods"] += 1
             self._gap["winches"] = sorted(set(self._gap["winches"]) | set(missing))
         else:
@@ -435,16 +481,17 @@ class PlantNode:
         self._record_gap(k)
         tension = p.advance()
         if self.rows is not None and k % self.truth_every == 0:
-            self.rows.writerow(
-                [
-                    f"{k * self.sc.control_period:.3f}",
-                    *map(repr, x_prev.tolist()),
-                    *(f"{v:.6g}" for v in tension.tolist()),
-                    *(f"{v:.6g}" for v in p.ucmd.tolist()),
-                    f"{p.wind[k * self.sc.steps_per_period, 0]:.6g}",
-                ]
+            self._file.write(
+                TRUTH_ROW
+                % (
+                    k * self._period,
+                    *x_prev.tolist(),
+                    *tension.tolist(),
+                    *p.ucmd.tolist(),
+                    p.wind[k * self._spp, 0],
+                )
             )
-            if k % int(round(self.sc.control_rate)) == 0:
+            if k % self._flush_every == 0:
                 self._file.flush()  # a killed plant leaves its rows up to the last second
 
     def close(self) -> None:
@@ -454,7 +501,7 @@ class PlantNode:
 
     def summary(self, wall: float) -> dict:
         p = self.plant
-        sim = p.k * self.sc.control_period
+        sim = p.k * self._period
         return {
             "periods": p.k,
             "sim_seconds": sim,
@@ -486,6 +533,11 @@ TRUTH_COLUMNS = [
     "ucmd_aft_port",
     "wind_mean_ref",
 ]
+#: One row of ``truth.csv``, formatted in one operation: exactly what ``csv.writer`` wrote
+#: for the row of strings ``f"{t:.3f}"``, ``repr`` of each state, ``f"{v:.6g}"`` of the
+#: tensions, commands and wind (no field of these needs quoting; the writer's line end is
+#: "\r\n"); ``%r`` is ``repr`` and ``%.6g`` is ``format(v, ".6g")`` for a float.
+TRUTH_ROW = "%.3f," + "%r," * len(STATE_NAMES) + ",".join(["%.6g"] * 7) + "\r\n"
 
 
 def run(

@@ -15,11 +15,12 @@ from pathlib import Path
 
 import can
 
+from firmware.can.database import CanCodec
 from firmware.flight_controller import FlightController
 from firmware.parameters import ParamStore
 from plant_sim.hil_plant import PlantNode
 from plant_sim.scenario import Scenario
-from tools.rig.inproc_bus import InProcessBus
+from tools.rig.inproc_bus import Frame, InProcessBus
 
 _channels = itertools.count()
 
@@ -32,6 +33,14 @@ def firmware_params(values: dict[str, float], rate: float) -> ParamStore:
 
 def mission_of(scenario: Scenario) -> list[tuple[float, float, float, float]]:
     return [(s.time, s.altitude, s.pitch, s.roll) for s in scenario.setpoints]
+
+
+def _drainer(bus):
+    """``drain() -> list``: every frame queued for ``bus`` now, in order (the in-process
+    bus's own ``drain``; ``recv(0)`` until nothing comes on python-can's buses)."""
+    if isinstance(bus, InProcessBus):
+        return bus.drain
+    return lambda: list(iter(lambda: bus.recv(0), None))
 
 
 def run_in_process(
@@ -59,11 +68,16 @@ def run_in_process(
     ``attach(fc)``, if given, is called with the flight controller before the run.
     ``log_rate`` (Hz), if given, thins both CSV logs (``truth.csv``, ``firmware_log.csv``)
     to that rate, for runs of hours. ``bus`` is the transport: ``"inproc"`` (the
-    in-process bus, default) or ``"virtual"`` (python-can's virtual interface, the
-    baseline ``lta bench loop`` measures it against; the same trajectory).
+    in-process bus with its light frames, :class:`tools.rig.inproc_bus.Frame`, default),
+    ``"inproc-message"`` (the same bus carrying ``can.Message`` frames, as before the
+    light frames) or ``"virtual"`` (python-can's virtual interface); the last two are the
+    baselines ``lta bench loop`` measures it against, with the same trajectory.
     """
     channel = f"lta-inproc-{next(_channels)}"
+    frame_type = None  # can.Message
     if bus == "inproc":
+        make, frame_type = InProcessBus, Frame
+    elif bus == "inproc-message":
         make = InProcessBus
     elif bus == "virtual":
 
@@ -71,17 +85,20 @@ def run_in_process(
             return can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
 
     else:
-        raise ValueError(f"bus {bus!r}: expected 'inproc' or 'virtual'")
+        raise ValueError(f"bus {bus!r}: expected 'inproc', 'inproc-message' or 'virtual'")
     plant_bus = make(channel)
     fw_bus = make(channel)
     third = None
     if on_period is not None and tap_bus:
         third = make(channel)
     every = 1 if log_rate is None else max(1, int(round(scenario.control_rate / log_rate)))
-    node = PlantNode(scenario, out_dir, cmd_latency=cmd_latency, truth_every=every)
+    node = PlantNode(
+        scenario, out_dir, cmd_latency=cmd_latency, truth_every=every, frame_type=frame_type
+    )
     fc = FlightController(
         firmware_params(params, scenario.control_rate),
         fw_bus,
+        codec=CanCodec(frame_type=frame_type),
         log_dir=out_dir,
         mission=mission_of(scenario),
         autostart=autostart,
@@ -91,6 +108,7 @@ def run_in_process(
     if attach is not None:
         attach(fc)  # e.g. a MAVLink link, which registers its own tasks
     n = scenario.n_periods if duration is None else int(round(duration * scenario.control_rate))
+    fw_drain, plant_drain = _drainer(fw_bus), _drainer(plant_bus)
     t0 = time.perf_counter()
     try:
         for k in range(n):
@@ -99,10 +117,12 @@ def run_in_process(
                 on_period(k, third)
                 while third is not None and third.recv(0) is not None:
                     pass  # the tap's own copy of the traffic: not kept
-            while (m := fw_bus.recv(0)) is not None:
-                fc.on_frame(m)
-            while (m := plant_bus.recv(0)) is not None:
-                node.receive(m)
+            while frames := fw_drain():
+                for m in frames:
+                    fc.on_frame(m)
+            while frames := plant_drain():
+                for m in frames:
+                    node.receive(m)
             if not node.answered():
                 raise RuntimeError(f"firmware did not answer sync {k}")
             node.end_period()
