@@ -292,9 +292,7 @@ class HilPlant:
         h = self.sc.plant_step
         base = self.k * self._spp
         if slip is None:  # the period's steps in one compiled call
-            self.x = rk4_steps(
-                self.x, self.ucmd, self.wind, base, self._spp, self.prm, h
-            )
+            self.x = rk4_steps(self.x, self.ucmd, self.wind, base, self._spp, self.prm, h)
             self.k += 1
             return self.tension_true
         for j in range(self._spp):

@@ -22,6 +22,7 @@ from tools.design import (
     force_ratio_report,
     paper,
     sensitivity,
+    split_tuning_search,
     trim_report,
 )
 from tools.design.control_design import DesignError
@@ -63,6 +64,7 @@ SUBCOMMANDS = (
     turbulence,
     sensitivity,
     compare_designs,
+    split_tuning_search,
     demo,
 )
 

@@ -87,8 +87,8 @@ def test_split_schedule_decays_between_winds_and_pitches():
     veh = load_vehicle()
     designs = build_envelope_schedule(veh, DEFAULT_WINDS, "lqi-split")
     sched = GainSchedule(schedule_params(designs))
-    pitches = sorted(set(SPLIT_PITCHES) | {0.5 * (a + b) for a, b in
-                                          zip(SPLIT_PITCHES[:-1], SPLIT_PITCHES[1:])})  # fmt: skip
+    halves = zip(SPLIT_PITCHES[:-1], SPLIT_PITCHES[1:], strict=True)
+    pitches = sorted(set(SPLIT_PITCHES) | {0.5 * (a + b) for a, b in halves})
     for w0, w1 in zip(DEFAULT_WINDS[:-1], DEFAULT_WINDS[1:], strict=True):
         w = 0.5 * (w0 + w1)
         for pd in pitches:

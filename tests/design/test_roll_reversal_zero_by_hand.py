@@ -31,7 +31,8 @@ class _HandModel:
 
     def __init__(self, z0):
         names = ["u", "w", "q", "theta", "x", "z", "lu_fore", "s_fore", "lu_aft_stbd",
-                 "lu_aft_port", "s_aft_stbd", "s_aft_port", "v", "p", "r", "phi", "psi", "y"]  # fmt: skip
+                 "lu_aft_port", "s_aft_stbd", "s_aft_port",
+                 "v", "p", "r", "phi", "psi", "y"]  # fmt: skip
         self.state_names = tuple(names)
         t, tu, _, anti = mode_transform(names)
         n = len(names)

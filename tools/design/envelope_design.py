@@ -452,8 +452,8 @@ def _blend_decay(vehicle, designs, wind: float, altitude: float, dt: float) -> f
     from tools.design.schedule_builder import schedule_params
 
     sched = GainSchedule(schedule_params(list(designs)))
-    pitches = list(SPLIT_PITCHES) + [0.5 * (a + b) for a, b in zip(SPLIT_PITCHES[:-1],
-                                                                    SPLIT_PITCHES[1:])]  # fmt: skip
+    halves = zip(SPLIT_PITCHES[:-1], SPLIT_PITCHES[1:], strict=True)
+    pitches = list(SPLIT_PITCHES) + [0.5 * (a + b) for a, b in halves]
     worst = math.inf
     for pd in pitches:
         k, kp, ki, _ = sched.at(wind, math.radians(pd))
@@ -476,7 +476,6 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
     import logging
 
     from plant_sim.trim import trim
-
     from tools.design.schedule_builder import ROLL_OUT_FROM
 
     log = logging.getLogger("schedule")
@@ -513,14 +512,20 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
             if "wind_from_mps" in roll:
                 where = f"left out from {roll['wind_from_mps']:g} m/s on, as the paper's schedule"
             elif "blend_decay_per_s" in roll:
-                where = (f"the roll integral blended in from {winds[iw - 1]:g} m/s decays at "
-                         f"{roll['blend_decay_per_s']:.4f} /s at {roll['blend_wind_mps']:g} m/s")
+                where = (
+                    f"the roll integral blended in from {winds[iw - 1]:g} m/s decays at "
+                    f"{roll['blend_decay_per_s']:.4f} /s at {roll['blend_wind_mps']:g} m/s"
+                )
             elif roll["reversal_deg"] is not None:
-                where = (f"the roll response to the left-right input reverses at "
-                         f"{roll['reversal_deg']:.1f} deg")
+                where = (
+                    f"the roll response to the left-right input reverses at "
+                    f"{roll['reversal_deg']:.1f} deg"
+                )
             else:
-                where = (f"the roll response's zero is at {roll['zero_min_per_s']:.4f} /s at "
-                         f"{roll['at_pitch_deg']:g} deg")
+                where = (
+                    f"the roll response's zero is at {roll['zero_min_per_s']:.4f} /s at "
+                    f"{roll['at_pitch_deg']:g} deg"
+                )
             log.warning("%g m/s: roll integral left out of the split design (%s); roll "
                         "held level by state feedback",
                         w, where)  # fmt: skip
@@ -583,10 +588,11 @@ TUNING = {
 }
 
 #: :data:`TUNING`'s columns for ``lqi-split`` on bat35, found with ``lta paper``'s step test on
-#: the nonlinear plant (the firmware's discrete loop, the schedule's pitch layers), one wind
-#: at a time over alpha x (1, 1.3, 1.7), the altitude integral scale x (0.5, 1, 2) and the
-#: pitch one x (0.5, 1, 2) (x 0.25 and 0.12 added at 4 m/s), the least change from
-#: :data:`TUNING` that meets every target (the rows at 8-12.5 and 22.5 m/s already did):
+#: the nonlinear plant (the firmware's discrete loop, the schedule's pitch layers) by
+#: ``lta tune-split`` (:mod:`tools.design.split_tuning_search`), one wind at a time over
+#: alpha x (1, 1.3, 1.7), the altitude integral scale x (0.5, 1, 2) and the pitch one
+#: x (0.5, 1, 2) (x 0.25 and 0.12 added at 4 m/s) about :data:`TUNING`'s row, the least
+#: change that meets every target (the rows at 8-12.5 and 22.5 m/s already did):
 #:
 #: * 4-6 m/s: a stronger altitude integral (altitude settling 45 -> 33 s) and pitch integral
 #:   (the pitch recovery from the wind step 47 -> 19 s at 4 m/s, 44 -> 39 s at 6 m/s);
