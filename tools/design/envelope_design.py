@@ -439,7 +439,8 @@ def roll_integral_check(vehicle, wind: float, altitude: float, pitches) -> dict:
 #: 1/s: the slowest decay tolerated half-way between a wind without the roll integral and
 #: the next one with it (the issue's 0.02 /s). Half-way the firmware holds half the roll
 #: integral: on bat35 it decays at 0.014 /s at 11.25 m/s and 0.0198 /s at 13.75 m/s, so
-#: the integral comes in at 15 m/s (0.024 /s at 16.25 m/s).
+#: this rule alone would bring it in at 17.5 m/s (0.024 /s at 16.25 m/s), where
+#: ``ROLL_OUT_FROM`` leaves it out all the same.
 ROLL_BLEND_MIN_DECAY = 0.02
 
 
