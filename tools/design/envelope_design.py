@@ -444,27 +444,35 @@ def roll_integral_check(vehicle, wind: float, altitude: float, pitches) -> dict:
 ROLL_BLEND_MIN_DECAY = 0.02
 
 
+def interpolated_decay(
+    sched, vehicle, wind: float, pitch_deg: float, altitude: float, dt: float
+) -> float:
+    """The slowest decay (1/s) of the gains the firmware interpolates from ``sched``
+    (:class:`firmware.gain_schedule.GainSchedule`) at (wind, pitch), on the plant linearised
+    there. An output whose integral acts nowhere (roll left out: a zero column) is not in
+    the loop, as in the firmware: its integrator is no closed-loop mode."""
+    from plant_sim.trim import trim
+    from tools.design.control_design import augmented_discrete
+
+    k, kp, ki, _ = sched.at(wind, math.radians(pitch_deg))
+    lin = linearise(trim(vehicle, wind, altitude, math.radians(pitch_deg)))
+    ad, bd = discretise(lin, dt)
+    used = [j for j in range(len(OUTPUTS3)) if np.any(ki[:, j] != 0.0)]
+    c = lin.C[lin.output_rows(tuple(OUTPUTS3[j] for j in used))]
+    phi, _ = augmented_discrete(ad, bd, c, k, kp[:, used], ki[:, used], dt)
+    return -float(np.log(np.max(np.abs(np.linalg.eigvals(phi))))) / dt
+
+
 def _blend_decay(vehicle, designs, wind: float, altitude: float, dt: float) -> float:
     """The slowest decay (1/s) at ``wind`` over the layers' pitches and the half-way
     pitches, of the gains the firmware interpolates there from ``designs``."""
     from firmware.gain_schedule import GainSchedule
-    from plant_sim.trim import trim
-    from tools.design.control_design import augmented_discrete
     from tools.design.schedule_builder import schedule_params
 
     sched = GainSchedule(schedule_params(list(designs)))
     halves = zip(SPLIT_PITCHES[:-1], SPLIT_PITCHES[1:], strict=True)
     pitches = list(SPLIT_PITCHES) + [0.5 * (a + b) for a, b in halves]
-    worst = math.inf
-    for pd in pitches:
-        k, kp, ki, _ = sched.at(wind, math.radians(pd))
-        lin = linearise(trim(vehicle, wind, altitude, math.radians(pd)))
-        ad, bd = discretise(lin, dt)
-        used = [j for j in range(len(OUTPUTS3)) if np.any(ki[:, j] != 0.0)]
-        c = lin.C[lin.output_rows(tuple(OUTPUTS3[j] for j in used))]
-        phi, _ = augmented_discrete(ad, bd, c, k, kp[:, used], ki[:, used], dt)
-        worst = min(worst, -float(np.log(np.max(np.abs(np.linalg.eigvals(phi))))) / dt)
-    return worst
+    return min(interpolated_decay(sched, vehicle, wind, pd, altitude, dt) for pd in pitches)
 
 
 def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> list[Design]:
@@ -489,6 +497,8 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
         if design == "lqi-split-ff":
             args["wind_ff"] = WIND_FF
             args["tension_dev"] = SPLIT_TENSION_DEV
+        args.update(kw)
+        kept = None
         roll = roll_integral_check(vehicle, w, altitude, SPLIT_PITCHES)
         if w >= roll_out_from:
             # As the paper's schedule (ROLL_OUT_FROM's drive-stall losses), and flown: with
@@ -508,6 +518,8 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
             dec = _blend_decay(vehicle, lower + list(trial.values()), mid, altitude, dt)
             if dec < ROLL_BLEND_MIN_DECAY:
                 roll = dict(roll, keep=False, blend_decay_per_s=dec, blend_wind_mps=mid)
+            else:
+                kept = trial  # the layers as they will be flown: not designed twice
         if not roll["keep"]:
             args["roll_integral"] = False
             if "wind_from_mps" in roll:
@@ -530,21 +542,22 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
             log.warning("%g m/s: roll integral left out of the split design (%s); roll "
                         "held level by state feedback",
                         w, where)  # fmt: skip
-        args.update(kw)
         first = {}
         for pd in SPLIT_PITCHES:
-            tr = trim(vehicle, float(w), altitude, math.radians(pd))
-            lin = linearise(tr)
-            d = split_lqi_design(tr, dt=dt, lin=lin, **args)
+            if kept is not None:
+                d = kept[pd]
+            else:
+                tr = trim(vehicle, float(w), altitude, math.radians(pd))
+                d = split_lqi_design(tr, dt=dt, lin=linearise(tr), **args)
             d.extra["roll_check"] = roll
             if not roll["keep"]:
                 d.extra["roll_left_out"] = dict(roll)
-            first[pd] = (tr, lin, d)
+            first[pd] = d
         # Each layer keeps its own budget scales. Giving every layer of a wind the largest
         # (r_scales) was tried: half-way decays at 4-8 m/s fell further (to -0.02 /s), as
         # the lateral mode's open-loop decay moves from 0.018 /s at 5 deg to 0.003 /s at
         # 7.5 deg (6 m/s) and the weak lateral authority is tuned to each pitch.
-        for pd, (_, _, d) in first.items():
+        for pd, d in first.items():
             grid[(pd, w)] = d
         if progress:
             progress(len(grid), len(winds) * len(SPLIT_PITCHES), w)
@@ -885,9 +898,7 @@ def schedule_decays(designs, vehicle=None) -> dict[float, dict]:
     deg, decay), ...]}
     """
     from firmware.gain_schedule import GainSchedule
-    from plant_sim.trim import trim
     from plant_sim.vehicle import load_vehicle
-    from tools.design.control_design import augmented_discrete
     from tools.design.schedule_builder import closed_loop_decay, schedule_params
 
     veh = load_vehicle() if vehicle is None else vehicle
@@ -902,16 +913,7 @@ def schedule_decays(designs, vehicle=None) -> dict[float, dict]:
         for w in out:
             for lo, hi in zip(pitches[:-1], pitches[1:], strict=True):
                 mid = 0.5 * (lo + hi)
-                k, kp, ki, _ = sched.at(w, math.radians(mid))
-                tr = trim(veh, w, d0.altitude, math.radians(mid))
-                lin = linearise(tr)
-                ad, bd = discretise(lin, d0.dt)
-                # An output whose integral acts nowhere (roll left out: a zero column) is
-                # not in the loop, as in the firmware: its integrator is no closed-loop mode.
-                used = [j for j in range(len(OUTPUTS3)) if np.any(ki[:, j] != 0.0)]
-                c = lin.C[lin.output_rows(tuple(OUTPUTS3[j] for j in used))]
-                phi, _ = augmented_discrete(ad, bd, c, k, kp[:, used], ki[:, used], d0.dt)
-                dec = -float(np.log(np.max(np.abs(np.linalg.eigvals(phi))))) / d0.dt
+                dec = interpolated_decay(sched, veh, w, mid, d0.altitude, d0.dt)
                 out[w]["points"].append((mid, dec))
     for e in out.values():
         p, dec = min(e["points"], key=lambda t: t[1])
