@@ -57,6 +57,16 @@ FAST_FRAMES = (
 #: bytes never stand still on a real vehicle: unchanged for FS_FRZ_TMO means frozen.
 FREEZE_CHECKED = frozenset(FAST_FRAMES[:9]) | {"Anemometer"}
 TRACK_LEAK_S = 5.0  # s: the winch tracking integral forgets old errors (drive lag, noise)
+#: A rule that is blind while its own action holds (a drive's tracking: with the winches
+#: locked the line follows its zero command whether the drive is stalled or not) clears
+#: after FS_RECOV_S of nothing seen, i.e. of nothing to see. Each detection within
+#: RETRIP_WINDOW_S of its last clear doubles the next wait (FS_RECOV_S x 2^n, n at most
+#: RETRIP_MAX_DOUBLINGS): every retry moves the two good winches against a stalled third
+#: for the second it takes to see the stall again. Flown (6 h soak, seed 2, 12 m/s at
+#: scale 1), three 3 s locks and two retries in one 10 s stall pitched the shroud from 6 to
+#: 25 deg and it was lost.
+RETRIP_WINDOW_S = 30.0
+RETRIP_MAX_DOUBLINGS = 4
 ANEMOMETER_TMO_S = 3.0  # s: the anemometer sends at 10 Hz and the schedule is slow
 PERIOD_US = 50_000  # the task's period, 20 Hz
 
@@ -158,6 +168,9 @@ class Rule:
     condition: object
     winch: int | None = None  # the drive or tether concerned, 0-based
     consequence_of_bus: bool = True  # not evaluated while the bus is silent
+    blind_while_held: bool = False  # its condition cannot be seen while its action holds
+    retrips: int = 0  # detections in a row, each within RETRIP_WINDOW_S of the last clear
+    cleared_us: int | None = None
     since_us: int | None = None
     clear_since_us: int | None = None
     active: bool = False
@@ -258,7 +271,14 @@ class FailsafeManager:
             rules += [
                 R(f"winch {i + 1} silent", "lock", 0.0, self._drive_silent(i), winch=i),
                 R(f"winch {i + 1} error", "lock", "FS_DRV_TMO", self._drive_error(i), winch=i),
-                R(f"winch {i + 1} tracking", "lock", 0.0, self._drive_tracking(i), winch=i),
+                R(
+                    f"winch {i + 1} tracking",
+                    "lock",
+                    0.0,
+                    self._drive_tracking(i),
+                    winch=i,
+                    blind_while_held=True,
+                ),
             ]
         rules += [
             R("IMU lost", "lock", 0.0, self._imu_lost),
@@ -443,6 +463,11 @@ class FailsafeManager:
                 persist = p[r.persist_s] if isinstance(r.persist_s, str) else r.persist_s
                 if not r.active and (now_us - r.since_us) * 1e-6 >= persist:
                     r.active, r.detected_us, r.detail = True, now_us, detail
+                    if r.blind_while_held:
+                        again = r.cleared_us is not None and (
+                            (now_us - r.cleared_us) * 1e-6 <= RETRIP_WINDOW_S
+                        )
+                        r.retrips = min(r.retrips + 1, RETRIP_MAX_DOUBLINGS) if again else 0
                     r.history.append([now_us * 1e-6, None, detail])
                     self.detections += 1
                     changed = True
@@ -452,8 +477,8 @@ class FailsafeManager:
                 if r.active:
                     if r.clear_since_us is None:
                         r.clear_since_us = now_us
-                    if (now_us - r.clear_since_us) * 1e-6 >= p["FS_RECOV_S"]:
-                        r.active = False
+                    if (now_us - r.clear_since_us) * 1e-6 >= p["FS_RECOV_S"] * 2**r.retrips:
+                        r.active, r.cleared_us = False, now_us
                         r.history[-1][1] = now_us * 1e-6
                         changed = True
                         self._event(

@@ -59,3 +59,23 @@ def test_fault_rows_by_hand():
     rows = check_faults(faults, history, 1300.0)
     assert [r["ok"] for r in rows] == [True, True, False, False]
     assert [r["detected_after_s"] for r in rows] == [0.55, 3.6, 0.75, 10.5]
+
+
+def test_failsafes_are_explained_by_a_fault_the_turbulence_or_the_weather():
+    """By hand: a fault's window runs from its start to a minute after its end; the
+    tension rules are the turbulence's; the wind rule is the weather's only while the
+    truth's mean wind is within WEATHER_MARGIN of the envelope's top (25 m/s)."""
+    import numpy as np
+
+    from tools.experiments.soak import unexplained_failsafes
+
+    truth = {"t_s": np.array([0.0, 100.0, 200.0]), "wind_mean_ref": np.array([12.0, 24.5, 20.0])}
+    faults = [{"start": 10.0, "duration": 10.0}]
+    history = {
+        "GNSS lost": [[15.0, 18.0, ""], [85.0, 90.0, ""]],  # in the window (to 80 s); not
+        "tether 2 slack": [[150.0, 153.0, ""]],
+        "wind beyond envelope": [[150.0, 170.0, ""], [250.0, 260.0, ""]],  # 24.5, 20 m/s
+    }
+    unexplained, weather = unexplained_failsafes(history, faults, truth)
+    assert unexplained == [("GNSS lost", 85.0), ("wind beyond envelope", 250.0)]
+    assert weather == [150.0]

@@ -211,3 +211,40 @@ def test_bus_lost_on_wall_time_locks_and_frames_again_clear_it_without_a_restart
     ]
     assert not r.fs.lock and back.failsafe is None
     assert back.resume is None  # no control step ran while raised: nothing to restart
+
+
+def test_stalled_drive_is_retried_with_a_doubling_hold_and_a_healthy_one_starts_afresh():
+    """A drive that does not follow its commands locks the winches. While they are locked
+    its tracking cannot be seen (the drum follows its zero command either way), so the
+    rule clears after FS_RECOV_S of nothing seen and the winches move again; each
+    detection within RETRIP_WINDOW_S of the last clear doubles the next hold (3, 6, 12 s
+    by hand), and after a healthy minute a new stall starts at 3 s again."""
+    from firmware.failsafe import RETRIP_WINDOW_S
+
+    r = Run()
+    r.run(1.0)
+
+    def fly(seconds: float, stalled: bool) -> None:
+        for _ in range(round(seconds * 1e6 / PERIOD_US)):
+            for _ in range(5):  # the control ticks (100 Hz) of one failsafe period
+                sent = 0.0 if r.fs.lock else 0.5  # a lock sends zero
+                measured = 0.0 if stalled else r.fs.v_model[0]
+                r.fs.track_drives(DriveTrackInputs(
+                    now_us=r.now_us, armed=True, drive_state=(8, 8, 8),
+                    encoder_age_s=(0.01,) * 3, line_speed=(measured, 0.0, 0.0),
+                    line_speed_sent=(sent, 0.0, 0.0),
+                ), 0.01)  # fmt: skip
+            r.tick()
+
+    fly(40.0, stalled=True)
+    held = [float(t.split(" after ")[1][:-2]) for _, _, t in r.said("failsafe cleared: winch 1")]
+    assert held[:3] == [3.0, 6.0, 12.0]
+    detections = r.said("failsafe: winch 1 tracking")
+    assert len(detections) == len(held) + 1 and r.fs.lock  # held again at the end
+    # Healthy again: the hold in force runs out, then the drive tracks for a minute.
+    fly(60.0 + RETRIP_WINDOW_S, stalled=False)
+    assert not r.fs.lock and len(r.said("failsafe: winch 1 tracking")) == len(detections)
+    n_clear = len(r.said("failsafe cleared: winch 1"))
+    fly(6.0, stalled=True)  # a new stall, long after: the first hold again
+    new = r.said("failsafe cleared: winch 1")[n_clear:]
+    assert [float(t.split(" after ")[1][:-2]) for _, _, t in new] == [3.0]

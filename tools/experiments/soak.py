@@ -46,6 +46,12 @@ TURBULENCE = 0.5
 SOAK_CASES = tuple(c for c in FAULT_TABLE if c.name != "wind_over_envelope" and not c.extra)
 SOAK_INITIAL = {"altitude": 150.0, "pitch": 5.0, "roll": 0.0}  # trim and first target
 TENSION_RULES = ("slack", "overload")  # of the turbulence as much as of any fault
+# The wind walk reaches the envelope's top (25 m/s at the reference height) on purpose;
+# there the gusts at the shroud take the anemometer's 5 s mean over FS_WIND_MAX (27 m/s)
+# and the descent is the right answer to the weather, not a false alarm. It counts as
+# explained only when the mean wind was that high (the truth's, within WEATHER_MARGIN).
+WIND_RULE = "wind beyond envelope"
+WEATHER_MARGIN = 1.0  # m/s below ENVELOPE's top
 
 
 def soak_plan(hours: float, seed: int, scale: float = TURBULENCE) -> dict:
@@ -220,6 +226,31 @@ def check_faults(faults: list[dict], history: dict, duration: float) -> list[dic
     return out
 
 
+def unexplained_failsafes(history: dict, faults: list[dict], truth: dict):
+    """([(rule, detected s)], [weather descents' detected s]): the failsafes no fault
+    explains, and the wind rule's descents that the weather does. A failsafe belongs to a
+    fault from the fault's start to a minute after its end; the tension rules belong to
+    the turbulence as much as to any fault; the wind rule belongs to the weather when the
+    mean wind was within WEATHER_MARGIN of the envelope's top."""
+    windows = [(f["start"], f["start"] + f["duration"] + 60.0) for f in faults]
+    weather = [
+        det for det, _, _ in history.get(WIND_RULE, [])
+        if _mean_wind_at(truth, det) >= ENVELOPE[1] - WEATHER_MARGIN
+    ]  # fmt: skip
+    unexplained = [
+        (name, det) for name, hist in history.items() for det, _, _ in hist
+        if not any(a <= det < b for a, b in windows) and not _tension_rule(name)
+        and not (name == WIND_RULE and det in weather)
+    ]  # fmt: skip
+    return unexplained, weather
+
+
+def _mean_wind_at(truth: dict, t: float) -> float:
+    """The scenario's mean wind (m/s, at the reference height) in force at time ``t``."""
+    i = int(np.searchsorted(truth["t_s"], t, side="right")) - 1
+    return float(truth["wind_mean_ref"][max(i, 0)])
+
+
 def _tension_rule(name: str) -> bool:
     return name.startswith("tether ") and name.endswith(TENSION_RULES)
 
@@ -271,14 +302,9 @@ def run_lockstep_soak(
         fw = result["firmware"]
         fs = fw["failsafes"]
         rows = check_faults(plan["faults"], fs["history"], sc.duration)
-        # A failsafe belongs to a fault from its start to a minute after its end.
-        windows = [(f["start"], f["start"] + f["duration"] + 60.0) for f in plan["faults"]]
-        unexplained = [
-            (name, det) for name, hist in fs["history"].items() for det, _, _ in hist
-            if not any(a <= det < b for a, b in windows) and not _tension_rule(name)
-        ]  # fmt: skip
-        tension_events = sum(len(h) for n, h in fs["history"].items() if _tension_rule(n))
         truth = read_truth(out_dir / "truth.csv")
+        unexplained, weather = unexplained_failsafes(fs["history"], plan["faults"], truth)
+        tension_events = sum(len(h) for n, h in fs["history"].items() if _tension_rule(n))
         t_min = np.min([truth[k] for k in truth if k.startswith("tension_")], axis=0)
         summary.update(
             faults_injected=len(rows),
@@ -287,6 +313,7 @@ def run_lockstep_soak(
             unexplained_failsafes=unexplained,
             active_at_end=[n for n in fs["active"] if not _tension_rule(n)],
             tension_failsafes=tension_events,
+            weather_descents=weather,
             slack_time_fraction=float(np.mean(t_min < SLACK_TENSION_N)),
             altitude_range_m=[float(-truth["z"].max()), float(-truth["z"].min())],
             events=len(fw["events"]),
@@ -337,6 +364,8 @@ def format_soak(s: dict) -> str:
             f"  tension failsafes (slack / overload) {s['tension_failsafes']}; a tether slack "
             f"{100 * s['slack_time_fraction']:.2f} % of the time; altitude "
             f"{s['altitude_range_m'][0]:.1f}-{s['altitude_range_m'][1]:.1f} m",
+            f"  descents for the weather (wind beyond envelope at a mean wind of "
+            f"{ENVELOPE[1] - WEATHER_MARGIN:g}+ m/s): {len(s.get('weather_descents', []))}",
             f"  operator commands {s['commands_sent']}, acks {s['command_acks']}; "
             f"events {s['events']}; sync gaps {s['sync_gaps']}",
         ]
