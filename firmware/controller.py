@@ -19,6 +19,12 @@ above)::
 
     v     += Kw (w_meas - w_sched)                     measured-disturbance feed-forward
 
+and, with reference feed-forward gains Ka, Kv (3, m) set
+(:meth:`MultivariablePI.set_reference_feedforward`; zero by default, the term then not
+computed)::
+
+    v     += Ka (r - C x0) + Kv dr/dt                  reference feed-forward
+
 * **Wind feed-forward** (a measured disturbance, as in an LQG servo with a measured
   disturbance input: the static part that cancels the steady-state effect of the wind on
   the outputs; Skogestad and Postlethwaite, *Multivariable feedback control*, sec. 2.6
@@ -30,6 +36,22 @@ above)::
   The winches then start toward the new equilibrium's line lengths as the gust is
   measured, instead of after it has displaced the shroud. w_meas is low-passed first
   (first order, CTL_WIND_FF_TC) so that the anemometer's noise does not reach the drives.
+
+* **Reference feed-forward** (the reference input of a state-feedback servo, x_ref = x0 +
+  Nx r; Franklin, Powell and Emami-Naeini, *Feedback control of dynamic systems*, sec.
+  7.9). The schedule's trim x0 is at the design altitude h0 and at the (ramped) pitch
+  set-point of its last update; a set-point elsewhere is reached through Kp and the
+  integral alone. The trim at set-point r is x0 + X (r - C x0) (X = d x0 / d r, N x m:
+  the schedule's altitude slope at a fixed local wind and its secant between pitch
+  layers; C X = I), so -Kd (x - x0 - X dr) adds ``Ka = f Kd X``. While the firmware ramps
+  r the reference moves too: the lines pay out at X_l dr/dt (X_l the line-length rows),
+  their speed states' reference and the command that keeps them there, and the body moves
+  at the kinematic rates of X's position and attitude rows (body velocity and rates at
+  the trim's attitude): ``Kv = f (Kd X' + X_l)``, X' the state rates per unit rate of r
+  (:func:`reference_feedforward_gains`). While an output's set-point ramps its integral is
+  held (:meth:`MultivariablePI.hold_integral`): the ramp is the feed-forward's to follow,
+  and its transient error would only wind up an overshoot for after it. f in [0, 1]
+  (CTL_REF_FF); 0 leaves the law unchanged.
 
 * **Back-calculation** anti-windup against the speed limit: the term k_aw Ki^+ (u_s - v)
   (Ki^+ the pseudo-inverse of Ki, mapping a winch-speed excess back to the integral's own
@@ -66,7 +88,68 @@ from .jit import jit
 FEEDFORWARD_PARAMS = (
     ("CTL_WIND_FF", 0.0, 0.0, 1.0, "", "wind feed-forward fraction f (Kw = f Kd dx0/dw)"),
     ("CTL_WIND_FF_TC", 2.0, 0.0, 60.0, "s", "low-pass time constant of the fed-forward wind"),
+    ("CTL_REF_FF", 0.0, 0.0, 1.0, "", "set-point reference feed-forward fraction f"),
 )
+
+
+def reference_feedforward_gains(kd, x0, x0_slopes, fraction: float, layout):
+    """(Ka, Kv), each (3, m): the reference feed-forward's gains (module docstring) per
+    unit of set-point away from the trim's outputs and per unit rate of its ramp.
+
+    Parameters
+    ----------
+    kd : (3, N) array_like, the state gain in force
+    x0 : (N,) array_like, the trim in force (its attitude turns the rates into body axes)
+    x0_slopes : (N, m) array_like, X = d x0 / d r per output (a zero column: none)
+    fraction : float, f in [0, 1]
+    layout : module with the state indices (``firmware.state_layout``)
+
+    Examples
+    --------
+    One winch whose gain sees only its line length (2) and line speed (3); a climb pays
+    the line out 1.1 m per m: ``Ka = 2 x 1.1``, ``Kv = 3 x 1.1 + 1.1`` (the speed
+    state's reference and the command).
+
+    >>> import numpy as np
+    >>> from firmware import state_layout as sl
+    >>> kd = np.zeros((1, sl.N_STATE)); kd[0, sl.LU0], kd[0, sl.S0] = 2.0, 3.0
+    >>> x = np.zeros((sl.N_STATE, 1)); x[sl.LU0, 0], x[sl.ZD, 0] = 1.1, -1.0
+    >>> ka, kv = reference_feedforward_gains(kd, np.zeros(sl.N_STATE), x, 1.0, sl)
+    >>> print(ka.round(6), kv.round(6))
+    [[2.2]] [[4.4]]
+    """
+    if not 0.0 <= fraction <= 1.0:
+        raise ValueError(f"reference feed-forward fraction: expected 0..1, got {fraction}")
+    kd = np.asarray(kd, dtype=np.float64)
+    xs = np.asarray(x0_slopes, dtype=np.float64)
+    n_u = kd.shape[0]
+    lines = slice(layout.LU0, layout.LU0 + n_u)
+    speeds = slice(layout.S0, layout.S0 + n_u)
+    rate = np.zeros_like(xs)  # the states' rates per unit rate of each set-point
+    rate[speeds] = xs[lines]
+    phi, th, psi = (float(v) for v in np.asarray(x0, dtype=np.float64)[layout.ATTITUDE])
+    cf, sf, ct, st, cp, sp = (
+        np.cos(phi),
+        np.sin(phi),
+        np.cos(th),
+        np.sin(th),
+        np.cos(psi),
+        np.sin(psi),
+    )
+    # body-to-NED rotation (Z-Y-X Euler angles): the body velocity is R^T times the NED one
+    rot = np.array([
+        [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
+        [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
+        [-st, sf * ct, cf * ct],
+    ])  # fmt: skip
+    rate[layout.VEL_BODY] = rot.T @ xs[layout.XN : layout.ZD + 1]
+    dphi, dth, dpsi = xs[layout.PHI], xs[layout.THETA], xs[layout.PSI]
+    rate[layout.P] = dphi - st * dpsi  # the body rates of the Euler angles' rates
+    rate[layout.Q] = cf * dth + sf * ct * dpsi
+    rate[layout.R] = -sf * dth + cf * ct * dpsi
+    ka = fraction * (kd @ xs)
+    kv = fraction * (kd @ rate + xs[lines])
+    return ka, kv
 
 
 def wind_feedforward_gain(kd, x0_slope, fraction: float) -> np.ndarray:
@@ -186,12 +269,17 @@ class MultivariablePI:
         self._limits, self._limits_key = None, None  # (dt, v_max, a_max dt, k_aw, 0, 1)
         self.Kw = np.zeros(n_u, dtype=self.dtype)
         self._feedforward = False  # Kw all zero: the term is skipped (bit-identical law)
+        self.Ka = np.zeros((n_u, n_y), dtype=self.dtype)
+        self.Kv = np.zeros((n_u, n_y), dtype=self.dtype)
+        self._ref_feedforward = False  # Ka, Kv all zero: skipped, as Kw
+        # 1 per output whose error is integrated, 0 for one held (``hold_integral``)
+        self.integrating_outputs = np.ones(n_y, dtype=self.dtype)
         self.reset()
         # The compiled step is loaded (or compiled) now, not in the first control period.
         pi_step(
             self.Kd, self.Kp, self.Ki, self.Ki_pinv, self.C, self.x0, self.u0,
             self._limits_array(), self.x0, np.zeros(n_y, self.dtype), self.integral, self.u_prev,
-            self.Kw, False,
+            self.Kw, False, self.integrating_outputs,
         )  # fmt: skip
 
     def set_feedforward(self, Kw) -> None:
@@ -199,6 +287,36 @@ class MultivariablePI:
         kw = np.asarray(Kw, dtype=np.float64).reshape(self.n_u)
         self.Kw = kw.astype(self.dtype)
         self._feedforward = bool(np.any(self.Kw != 0))
+
+    def set_reference_feedforward(self, Ka, Kv) -> None:
+        """Set the reference feed-forward gains Ka (m/s per output unit) and Kv (m/s per
+        output unit per s), each (3, m) (:func:`reference_feedforward_gains`; both zero
+        turn the term off)."""
+        ka = np.asarray(Ka, dtype=np.float64).reshape(self.n_u, self.n_y)
+        kv = np.asarray(Kv, dtype=np.float64).reshape(self.n_u, self.n_y)
+        self.Ka, self.Kv = ka.astype(self.dtype), kv.astype(self.dtype)
+        self._ref_feedforward = bool(np.any(ka != 0.0) or np.any(kv != 0.0))
+
+    def hold_integral(self, output: int, hold: bool) -> None:
+        """Hold (or integrate again) one output's integral: its error is left out of the
+        integral while held, as while the altitude set-point ramps under the altitude
+        feed-forward (the ramp's tracking is the feed-forward's job; integrating its
+        transient error only winds up an overshoot for after the ramp)."""
+        self.integrating_outputs[output] = 0.0 if hold else 1.0
+
+    def feedforward(self, wind_dev: float = 0.0, setpoint=None, setpoint_rate=None):
+        """The feed-forward terms' sum (3,) in ``dtype``, and whether there is any:
+        Kw dw + Ka (r - C x0) + Kv dr/dt, each only when its gains are set (``setpoint``
+        r and ``setpoint_rate`` dr/dt (m,) are read only then; None: zero)."""
+        f = self.dtype.type
+        ff = self.Kw * f(wind_dev) if self._feedforward else self.Kw
+        if self._ref_feedforward:
+            if setpoint is not None:
+                r = np.asarray(setpoint, dtype=self.dtype).reshape(self.n_y)
+                ff = ff + self.Ka @ (r - self.C @ self.x0)
+            if setpoint_rate is not None:
+                ff = ff + self.Kv @ np.asarray(setpoint_rate, dtype=self.dtype).reshape(self.n_y)
+        return ff, self._feedforward or self._ref_feedforward
 
     def set_gains(self, Kd, Kp, Ki, x0) -> None:
         """Replace the gains and trim (gain scheduling). Bumpless in the integral: it is
@@ -221,7 +339,7 @@ class MultivariablePI:
         self.limited = np.zeros(self.n_u, dtype=bool)
         self.integrating = 1.0
 
-    def step(self, x_est, setpoint, wind_dev: float = 0.0) -> np.ndarray:
+    def step(self, x_est, setpoint, wind_dev: float = 0.0, setpoint_rate=None) -> np.ndarray:
         """One control period: winch line speed commands (3,) in m/s, in ``dtype``.
 
         The arithmetic is :func:`pi_step` (compiled); :meth:`step_numpy` is the same law
@@ -233,14 +351,17 @@ class MultivariablePI:
         setpoint : (m,) array_like, output set-points (absolute: altitude m, pitch rad, ...)
         wind_dev : float, m/s, the measured wind minus the schedule's wind (used only with
             a feed-forward gain set)
+        setpoint_rate : (m,) array_like or None, the set-points' ramp rates (used only with
+            the reference feed-forward's gains set)
         """
         dt_ = self.dtype
         x = np.asarray(x_est, dtype=dt_).reshape(self.n_x)
         r = np.asarray(setpoint, dtype=dt_).reshape(self.n_y)
-        ff = self.Kw * dt_.type(wind_dev) if self._feedforward else self.Kw
+        ff, use_ff = self.feedforward(wind_dev, r, setpoint_rate)
         u, e, v, limited, integral, alpha = pi_step(
             self.Kd, self.Kp, self.Ki, self.Ki_pinv, self.C, self.x0, self.u0,
-            self._limits_array(), x, r, self.integral, self.u_prev, ff, self._feedforward,
+            self._limits_array(), x, r, self.integral, self.u_prev, ff, use_ff,
+            self.integrating_outputs,
         )  # fmt: skip
         self.integral = integral
         self.u_prev = u
@@ -259,19 +380,21 @@ class MultivariablePI:
             self._limits_key = key
         return self._limits
 
-    def step_numpy(self, x_est, setpoint, wind_dev: float = 0.0) -> np.ndarray:
+    def step_numpy(self, x_est, setpoint, wind_dev: float = 0.0, setpoint_rate=None):
         """:meth:`step` in numpy (the reference :func:`pi_step` is tested against)."""
         dt_ = self.dtype
         x = np.asarray(x_est, dtype=dt_).reshape(self.n_x)
         r = np.asarray(setpoint, dtype=dt_).reshape(self.n_y)
         e = r - self.C @ x
         v = self.u0 - self.Kd @ (x - self.x0) + self.Kp @ e + self.Ki @ self.integral
-        if self._feedforward:
-            v = v + self.Kw * dt_.type(wind_dev)
+        ff, use_ff = self.feedforward(wind_dev, r, setpoint_rate)
+        if use_ff:
+            v = v + ff
         u_s = np.minimum(np.maximum(v, -self.speed_limit), self.speed_limit)
         u = np.minimum(np.maximum(u_s, self.u_prev - self.max_delta), self.u_prev + self.max_delta)
         excess = u_s - v  # speed-limit excess (zero inside the limits)
-        push = self.dt * (self.Ki @ e)  # what integrating e this period adds to v
+        ei = e * self.integrating_outputs  # the error integrated (x 1 is exact)
+        push = self.dt * (self.Ki @ ei)  # what integrating e this period adds to v
         v_next = v + push
         over = (np.abs(v_next) > self.speed_limit) & (push * v_next > 0)
         alpha = self._one
@@ -283,7 +406,7 @@ class MultivariablePI:
             alpha = frac.min().astype(self.dtype)
         self.integral = (
             self.integral
-            + (alpha * self.dt) * e
+            + (alpha * self.dt) * ei
             + (self.dt * self.aw_gain) * (self.Ki_pinv @ excess)
         )
         self.u_prev = u
@@ -307,13 +430,14 @@ def _minimum(a, b):
 
 
 @jit
-def pi_step(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff, use_ff):
+def pi_step(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff, use_ff, imask):
     """One step of the control law (the module docstring's equations), compiled.
 
     A pure function over arrays, all of one float type (float32 on the firmware):
     ``limits`` = (dt, v_max, a_max dt, k_aw, 0, 1) in that type, ``x`` the state (N,),
     ``r`` the set-points (m,), ``integral`` (m,) and ``u_prev`` (k,) the state of the
-    law, ``ff`` (k,) the feed-forward term Kw dw, added when ``use_ff``. Returns (u, e,
+    law, ``ff`` (k,) the feed-forward terms, added when ``use_ff``, ``imask`` (m,) 1 per
+    output whose error is integrated (0: held). Returns (u, e,
     v, limited, integral', c): the commands, the output error, the unconstrained command,
     which winches are limited, the new integral and the fraction c of the period's error
     integrated. Matrix products go through the BLAS numpy's ``@``
@@ -327,7 +451,8 @@ def pi_step(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff, 
     v = ((u0 - np.dot(Kd, x - x0)) + np.dot(Kp, e)) + np.dot(Ki, integral)
     if use_ff:  # the measured-disturbance feed-forward Kw (w_meas - w_sched), as (k,)
         v = v + ff
-    ki_e = np.dot(Ki, e)
+    ei = e * imask  # the error integrated: 0 for an output held, x 1 exact otherwise
+    ki_e = np.dot(Ki, ei)
     u = np.empty_like(u0)
     u_s = np.empty_like(u0)
     push = np.empty_like(u0)
@@ -351,11 +476,14 @@ def pi_step(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff, 
             else:
                 frac = one
             alpha = frac if j == 0 else _minimum(alpha, frac)
-    integral_new = (integral + (alpha * dt) * e) + (dt * aw) * np.dot(Ki_pinv, excess)
+    integral_new = (integral + (alpha * dt) * ei) + (dt * aw) * np.dot(Ki_pinv, excess)
     limited = np.empty(n_u, dtype=np.bool_)
     for j in range(n_u):
         limited[j] = (excess[j] != zero) or (u[j] != u_s[j])
     return u, e, v, limited, integral_new, alpha
 
 
-__all__ = ["FEEDFORWARD_PARAMS", "MultivariablePI", "lowpass_coefficient", "wind_feedforward_gain"]
+__all__ = [
+    "FEEDFORWARD_PARAMS", "MultivariablePI", "lowpass_coefficient", "reference_feedforward_gains",
+    "wind_feedforward_gain",
+]  # fmt: skip

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import state_layout
 from .can.database import (
     AXIS_STATE_CLOSED_LOOP_CONTROL,
     AXIS_STATE_IDLE,
@@ -35,7 +36,12 @@ from .can.database import (
     turn_rate_to_motor_rps,
     turntable_message,
 )
-from .controller import MultivariablePI, lowpass_coefficient, wind_feedforward_gain
+from .controller import (
+    MultivariablePI,
+    lowpass_coefficient,
+    reference_feedforward_gains,
+    wind_feedforward_gain,
+)  # fmt: skip
 from .estimator import Estimator
 from .failsafe import (
     FREEZE_CHECKED,
@@ -165,6 +171,8 @@ class FlightController:
         self.manual_rate = np.zeros(3)
         self.commands = np.zeros(3)  # line speed, m/s
         self.line_speed_sent = np.zeros(3)  # what the last Set_Input_Vel frames said, m/s
+        self.setpoint_rate = [0.0, 0.0, 0.0]  # the set-point ramp's rates this tick
+        self.alt_leash_held = False  # the altitude ramp waits for the vehicle
         self.drives = [DriveStatus() for _ in range(3)]
         self.turntable = DriveStatus()  # node 4, the base's turntable
         self.pointer = TurntablePointer(params)
@@ -348,6 +356,8 @@ class FlightController:
         x = self.est.in_base_frame(self.x_est).astype(c.dtype)
         e = np.asarray(self.setpoint, dtype=c.dtype) - c.C @ x
         want = self.commands.astype(c.dtype) - (c.u0 - c.Kd @ (x - c.x0) + c.Kp @ e)
+        if c._ref_feedforward:  # the reference's share (no ramp rate at the switch)
+            want = want - c.feedforward(0.0, self.setpoint)[0]
         c.integral = (np.linalg.pinv(c.Ki.astype(np.float64)) @ want.astype(np.float64)).astype(
             c.dtype
         )
@@ -547,9 +557,12 @@ class FlightController:
         elif self.mode in (HOLD, TRACK, RECOVER) and self.armed:
             self._ramp_setpoint()
             x_ctl = self.est.in_base_frame(self.x_est)  # the gains' axes: the base's
+            if self.ctl._ref_feedforward:  # a ramp is the feed-forward's (controller)
+                for i, rate in enumerate(self.setpoint_rate):
+                    self.ctl.hold_integral(i, rate != 0.0)
             self.commands = self._governed(
-                self.ctl.step(x_ctl, self.setpoint, self._wind_dev())
-            ).astype(np.float64)
+                self.ctl.step(x_ctl, self.setpoint, self._wind_dev(), self.setpoint_rate)
+            ).astype(np.float64)  # fmt: skip
         elif self.mode == MANUAL and self.armed:
             lim = self.p["WNCH_ACC_MAX"] * self.dt
             self.commands = self.commands + np.clip(self.manual_rate - self.commands, -lim, lim)
@@ -608,7 +621,31 @@ class FlightController:
         for i in range(3):
             step = rates[i] * self.dt
             d = target[i] - self.setpoint[i]
-            self.setpoint[i] += max(-step, min(step, d))
+            move = max(-step, min(step, d))
+            if i == 0:
+                move = self._alt_leashed(move)
+            self.setpoint_rate[i] = move / self.dt  # the reference feed-forward's rate
+            self.setpoint[i] += move
+
+    def _alt_leashed(self, move: float) -> float:
+        """The altitude ramp's step, or 0 while the vehicle lags the set-point by more than
+        CTL_ALT_LEASH m in the ramp's direction (ArduPilot's position controllers keep
+        their target within a leash of the vehicle, for the same reason): a climb that
+        the wind does not let the shroud make would otherwise run the set-point away, and
+        the altitude integral with it, which at 10 m/s pitched the shroud to 28 deg (6 h
+        soak, seed 2). A notice when the ramp starts waiting."""
+        leash = self.p["CTL_ALT_LEASH"]
+        if move == 0.0 or leash <= 0.0:
+            return move
+        lag = self.setpoint[0] - float(-self.x_est[ZD])
+        if lag * move > 0.0 and abs(lag) > leash:
+            if not self.alt_leash_held:
+                self.alt_leash_held = True
+                self.event(f"altitude ramp waits: the vehicle {abs(lag):.1f} m behind its "
+                           f"set-point (CTL_ALT_LEASH {leash:g} m)", "notice")  # fmt: skip
+            return 0.0
+        self.alt_leash_held = False
+        return move
 
     def _pitch_limited(self, target):
         """The target with its pitch below the wind's ceiling (the operator's set-point is
@@ -804,8 +841,22 @@ class FlightController:
         (``from_measured``) the set-point ramp from the measured outputs (no error step)."""
         if self.armed and self.mode in (HOLD, TRACK, RECOVER):
             if from_measured:
-                self.setpoint = list(self.measured_outputs())
+                self.setpoint = self._within_envelope(self.measured_outputs())
             self._bumpless()
+
+    def _within_envelope(self, outputs) -> list:
+        """Outputs (altitude m, pitch rad, roll rad) clamped to the set-points the firmware
+        accepts now: altitude in [ENV_ALT_MIN, ENV_ALT_MAX], pitch in [ENV_PITCH_MIN, the
+        wind's ceiling], roll within ENV_ROLL_MAX, or level where roll set-points are off.
+        After a lock in a gust the vehicle can be far outside (25 deg pitch, 17 deg roll):
+        a ramp restarted there holds the upset, where the gains were never designed."""
+        p = self.p
+        alt, pitch, roll = (float(v) for v in outputs)
+        alt = min(max(alt, p["ENV_ALT_MIN"]), p["ENV_ALT_MAX"])
+        pitch = min(max(pitch, math.radians(p["ENV_PITCH_MIN"])), pitch_ceiling(p, self.wind_f))
+        roll_ok = p["CTL_ENABLE_ROLL"] and self.roll_controlled()
+        roll_max = math.radians(p["ENV_ROLL_MAX"]) if roll_ok else 0.0
+        return [alt, pitch, min(max(roll, -roll_max), roll_max)]
 
     def _mission_task(self, now_us: int) -> None:
         while self.mission and self.mission[0][0] * 1e6 <= now_us:
@@ -825,6 +876,15 @@ class FlightController:
         if self.p["CTL_WIND_FF"] > 0:  # Kw = f Kd dx0/dw (firmware.controller)
             self.ctl.set_feedforward(wind_feedforward_gain(
                 k, self.schedule.x0_slope(self.wind_f, pitch), self.p["CTL_WIND_FF"]))  # fmt: skip
+        if self.p["CTL_REF_FF"] > 0:  # Ka = f Kd X, Kv (firmware.controller)
+            slopes = np.zeros((len(x0), 3))  # d x0 / d r: altitude, pitch; roll none
+            slopes[:, 0] = self.schedule.altitude_slope(self.wind_f, pitch)
+            slopes[:, 1] = self.schedule.x0_pitch_slope(self.wind_f, pitch)
+            self.ctl.set_reference_feedforward(
+                *reference_feedforward_gains(k, x0, slopes, self.p["CTL_REF_FF"], state_layout)
+            )
+        elif self.ctl._ref_feedforward:  # turned off in flight
+            self.ctl.set_reference_feedforward(np.zeros((3, 3)), np.zeros((3, 3)))
 
     def _wind_dev(self) -> float:
         """The low-passed anemometer reading minus the schedule's wind, m/s (0 without a

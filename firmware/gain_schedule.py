@@ -17,7 +17,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .parameters import N_OUT, N_STATE, N_WINCH, schedule_names
+from .parameters import (
+    ALTITUDE_SLOPE_STATES,
+    N_OUT,
+    N_STATE,
+    N_WINCH,
+    altitude_slope_names,
+    schedule_names,
+)  # fmt: skip
+from .state_layout import ZD
 
 
 class GainSchedule:
@@ -44,6 +52,7 @@ class GainSchedule:
                     np.array([params[k] for k in names["KI"]]).reshape(N_WINCH, N_OUT),
                     np.array([params[k] for k in names["X0"]]),
                     pitch,
+                    _altitude_slope(params, p),
                 )
             )
         pitches = sorted(set(t[5] for t in pts))
@@ -84,6 +93,30 @@ class GainSchedule:
         hi = self.layers[j].at(wind)
         return tuple((1.0 - f) * a + f * b for a, b in zip(lo, hi, strict=True))
 
+    def altitude_slope(self, wind: float, pitch: float | None = None) -> np.ndarray:
+        """d x0 / d h (N,) at a wind speed (m/s) (and pitch set-point, rad), interpolated
+        as :meth:`at` interpolates x0; zero but for z (-1 per m) where the schedule carries
+        no altitude slope (``SCH<p>_XH_*``, optional)."""
+        i, j, f = self._pitch_blend(pitch)
+        lo = self.layers[i].altitude_slope(wind)
+        return lo if f == 0.0 else (1.0 - f) * lo + f * self.layers[j].altitude_slope(wind)
+
+    def x0_pitch_slope(self, wind: float, pitch: float | None) -> np.ndarray:
+        """d x0 / d pitch (N, per rad) at a wind speed (m/s) and pitch set-point (rad): the
+        secant of the trim between the two layers around the pitch; zero with one layer
+        or outside the layers (x0 is held there), as :meth:`x0_slope` over wind."""
+        pv = self.pitch
+        if len(pv) < 2 or pitch is None or pitch < pv[0] or pitch > pv[-1]:
+            return np.zeros(N_STATE)
+        i = int(min(max(np.searchsorted(pv, pitch, side="right") - 1, 0), len(pv) - 2))
+        lo, hi = self.layers[i].at(wind)[3], self.layers[i + 1].at(wind)[3]
+        return (hi - lo) / (pv[i + 1] - pv[i])
+
+    @property
+    def has_altitude_slope(self) -> bool:
+        """Whether any point carries an altitude slope (else the feed-forward has none)."""
+        return any(np.any(lay.XH[:, list(ALTITUDE_SLOPE_STATES)] != 0.0) for lay in self.layers)
+
     def x0_slope(self, wind: float, pitch: float | None = None) -> np.ndarray:
         """d x0 / d w (N,) at a wind speed (m/s) (and pitch set-point, rad): the secant of
         the trim between the points around it, blended between layers as :meth:`at`;
@@ -102,9 +135,10 @@ class _Layer:
         self.KP = np.stack([t[2] for t in pts])
         self.KI = np.stack([t[3] for t in pts])
         self.X0 = np.stack([t[4] for t in pts])
+        self.XH = np.stack([t[6] for t in pts])
 
-    def at(self, wind: float):
-        """(K, Kp, Ki, x0) at a wind speed (m/s), linearly interpolated."""
+    def _bracket(self, wind: float):
+        """(i, j, f): the points around a wind and the weight of the upper one."""
         w = self.wind
         if len(w) == 1 or wind <= w[0]:
             i, f = 0, 0.0
@@ -113,12 +147,21 @@ class _Layer:
         else:
             i = int(np.searchsorted(w, wind) - 1)
             f = (wind - w[i]) / (w[i + 1] - w[i])
-        j = min(i + 1, len(w) - 1)
+        return i, min(i + 1, len(w) - 1), f
+
+    def at(self, wind: float):
+        """(K, Kp, Ki, x0) at a wind speed (m/s), linearly interpolated."""
+        i, j, f = self._bracket(wind)
 
         def lerp(a):
             return (1.0 - f) * a[i] + f * a[j]
 
         return lerp(self.K), lerp(self.KP), lerp(self.KI), lerp(self.X0)
+
+    def altitude_slope(self, wind: float) -> np.ndarray:
+        """d x0 / d h (N,) at a wind speed (m/s), interpolated as x0 is."""
+        i, j, f = self._bracket(wind)
+        return (1.0 - f) * self.XH[i] + f * self.XH[j]
 
     def x0_slope(self, wind: float) -> np.ndarray:
         """d x0 / d w (N,) at a wind speed (m/s): (X0[j] - X0[i]) / (w[j] - w[i]) for the
@@ -128,3 +171,15 @@ class _Layer:
             return np.zeros(self.X0.shape[1])
         i = int(min(max(np.searchsorted(w, wind, side="right") - 1, 0), len(w) - 2))
         return (self.X0[i + 1] - self.X0[i]) / (w[i + 1] - w[i])
+
+
+def _altitude_slope(params, point: int) -> np.ndarray:
+    """Point ``point``'s d x0 / d h (N,) from its ``SCH<p>_XH_*`` (zero where absent), z -1."""
+    slope = np.zeros(N_STATE)
+    for j, name in zip(ALTITUDE_SLOPE_STATES, altitude_slope_names(point), strict=True):
+        try:
+            slope[j] = float(params[name])
+        except KeyError:  # a schedule written before the altitude slope
+            slope[j] = 0.0
+    slope[ZD] = -1.0
+    return slope

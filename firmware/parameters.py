@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .controller import FEEDFORWARD_PARAMS
-from .state_layout import N_OUT, N_STATE  # noqa: F401 (the schedule's shapes)
+from .state_layout import LU0, N_OUT, N_STATE, XN  # noqa: F401 (the schedule's shapes)
 from .tension_governor import PARAMETERS as _GOVERNOR_PARAMETERS
 
 N_WINCH = 3
@@ -75,6 +75,7 @@ def _base_definitions() -> list[ParamDef]:
         # columns would take part of the roll state feedback out of an LQ servo's split Kd).
         d("CTL_ENABLE_ROLL", 1, 0, 1, "", "accept roll set-points other than level", integer=True),
         d("CTL_ALT_RAMP", 0.5, 0.01, 5.0, "m/s", "altitude set-point ramp rate"),
+        d("CTL_ALT_LEASH", 5.0, 0.0, 100.0, "m", "altitude ramp waits beyond this lag (0 off)"),
         d("CTL_ATT_RAMP", 0.5, 0.01, 10.0, "deg/s", "pitch and roll set-point ramp rate"),
         d("CTL_AW_GAIN", 2.0, 0.0, 100.0, "1/s", "anti-windup back-calculation gain"),
         *(d(*row) for row in FEEDFORWARD_PARAMS),  # declared beside the law
@@ -195,6 +196,19 @@ def schedule_names(point: int) -> dict[str, list[str]]:
     }
 
 
+#: The trim states whose altitude slope d x0 / d h a schedule point carries (the downwind
+#: position and the three line lengths; z moves by -1 per m, the rest not at all:
+#: ``plant_sim.trim.altitude_slope``, checked in the tests). The altitude feed-forward of
+#: :mod:`firmware.controller` moves the state reference with the altitude set-point.
+ALTITUDE_SLOPE_STATES = (XN, LU0, LU0 + 1, LU0 + 2)
+
+
+def altitude_slope_names(point: int) -> list[str]:
+    """Parameter names of point ``point``'s altitude slope, in ALTITUDE_SLOPE_STATES order.
+    Optional: a schedule without them has no altitude feed-forward (zero slope)."""
+    return [f"SCH{point}_XH_{j:02d}" for j in ALTITUDE_SLOPE_STATES]
+
+
 def _schedule_definitions() -> list[ParamDef]:
     d = ParamDef
     defs = [d("SCH_COUNT", 0, 0, MAX_SCHEDULE_POINTS, "", "gain-schedule points", integer=True)]
@@ -220,6 +234,8 @@ def _schedule_definitions() -> list[ParamDef]:
                  for n in names["KI"]]  # fmt: skip
         defs += [d(n, 0.0, -1e5, 1e5, "state unit", f"point {point}: trim state")
                  for n in names["X0"]]  # fmt: skip
+        defs += [d(n, 0.0, -100.0, 100.0, "state unit per m", f"point {point}: trim per m of "
+                   "altitude") for n in altitude_slope_names(point)]  # fmt: skip
     return defs
 
 

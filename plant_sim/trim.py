@@ -285,3 +285,20 @@ def trim_for_scenario(vehicle, scenario) -> Trim:
         shear_exponent=w.shear_exponent,
         reference_height=w.reference_height,
     )
+
+
+def altitude_slope(tr: Trim, step: float = 2.0, **trim_kw) -> np.ndarray:
+    """d x_trim / d altitude (18,): the equilibrium's state per metre of climb at the same
+    local wind speed, pitch and roll, by central differences of :func:`trim` over
+    ``altitude +- step`` m (``trim_kw`` as given to the trim: wind direction, shear).
+
+    The schedule's wind axis is the anemometer's, the wind at the shroud, so the climb is
+    taken at a fixed local wind (``reference_height`` the altitude): the shear's share of a
+    climb reaches the firmware through the anemometer and the wind axis, not through this.
+    What moves is the downwind position and the line lengths (the tethers keep about their
+    elevation, so the shroud climbs along them) and z (-1 per m); the attitude is held by
+    construction and the velocities and line speeds are zero.
+    """
+    lo = trim(tr.vehicle, tr.wind_speed, tr.altitude - step, tr.pitch, tr.roll, **trim_kw)
+    hi = trim(tr.vehicle, tr.wind_speed, tr.altitude + step, tr.pitch, tr.roll, **trim_kw)
+    return (hi.state - lo.state) / (2.0 * step)

@@ -620,13 +620,18 @@ def run(args) -> int:
             raise
         log.warning("schedule plot skipped: %s", exc)
         schedule = [d]
-    params = schedule_params(schedule if args.schedule else [d])
+    params = schedule_params(schedule if args.schedule else [d], vehicle)
     # roll on where any point of the schedule controls it (the split designs leave it out
     # at some winds only: the zero columns there say so)
     designs = schedule if args.schedule else [d]
     params["CTL_ENABLE_ROLL"] = 1.0 if any("roll" in x.output_names for x in designs) else 0.0
     if d.extra.get("wind_ff"):  # lqi-split-ff: the anemometer feed-forward it was made for
         params["CTL_WIND_FF"] = float(d.extra["wind_ff"])
+    if str(d.extra.get("design", "")).startswith("lqi-split"):
+        # Its Kp already holds the step's reference (Kx Nx + Nu); the ramp's rate is fed
+        # forward on top (CTL_REF_FF, firmware.controller): the rehearsals' climbs settle
+        # 4-8 s sooner with it (tools/experiments/results/hil/).
+        params["CTL_REF_FF"] = 1.0
     write_parm(
         out / "gains.parm",
         params,
