@@ -37,21 +37,20 @@ computed)::
   measured, instead of after it has displaced the shroud. w_meas is low-passed first
   (first order, CTL_WIND_FF_TC) so that the anemometer's noise does not reach the drives.
 
-* **Reference feed-forward** (the reference input of a state-feedback servo, x_ref = x0 +
-  Nx r; Franklin, Powell and Emami-Naeini, *Feedback control of dynamic systems*, sec.
-  7.9). The schedule's trim x0 is at the design altitude h0 and at the (ramped) pitch
-  set-point of its last update; a set-point elsewhere is reached through Kp and the
-  integral alone. The trim at set-point r is x0 + X (r - C x0) (X = d x0 / d r, N x m:
-  the schedule's altitude slope at a fixed local wind and its secant between pitch
-  layers; C X = I), so -Kd (x - x0 - X dr) adds ``Ka = f Kd X``. While the firmware ramps
-  r the reference moves too: the lines pay out at X_l dr/dt (X_l the line-length rows),
-  their speed states' reference and the command that keeps them there, and the body moves
-  at the kinematic rates of X's position and attitude rows (body velocity and rates at
-  the trim's attitude): ``Kv = f (Kd X' + X_l)``, X' the state rates per unit rate of r
-  (:func:`reference_feedforward_gains`). While an output's set-point ramps its integral is
-  held (:meth:`MultivariablePI.hold_integral`): the ramp is the feed-forward's to follow,
-  and its transient error would only wind up an overshoot for after it. f in [0, 1]
-  (CTL_REF_FF); 0 leaves the law unchanged.
+* **Reference feed-forward** (the reference input of a state-feedback servo; Franklin,
+  Powell and Emami-Naeini, *Feedback control of dynamic systems*, sec. 7.9, extended to a
+  ramp). For the linear model at the schedule point, the set-point r held away from the
+  trim's outputs has the equilibrium x0 + Nx dr, u0 + Nu dr, and r ramping at dr/dt has
+  the steady solution x0 + Nx dr + Mx dr/dt, u0 + Nu dr + Mu dr/dt ([A B; C 0] [Mx; Mu]
+  = [Nx; 0]: the climbing shroud meets the air at a lower angle and flies further
+  downwind, on longer lines, than the static trim of the same altitude). The law is at
+  that reference with ``Ka = f (Kd Nx + Nu)`` and ``Kv = f (Kd Mx + Mu)``, made offline
+  per point (``tools/design/reference_feedforward.py``) and interpolated as the gains
+  (:meth:`firmware.gain_schedule.GainSchedule.reference_gains`). Ka is zero for a design
+  whose Kp already is Kx Nx + Nu (the split LQ servo). While an output's set-point ramps
+  its integral is held (:meth:`MultivariablePI.hold_integral`): the ramp is the
+  feed-forward's to follow, and its transient error would only wind up an overshoot for
+  after it. f in [0, 1] (CTL_REF_FF); 0 leaves the law unchanged.
 
 * **Back-calculation** anti-windup against the speed limit: the term k_aw Ki^+ (u_s - v)
   (Ki^+ the pseudo-inverse of Ki, mapping a winch-speed excess back to the integral's own
@@ -90,66 +89,6 @@ FEEDFORWARD_PARAMS = (
     ("CTL_WIND_FF_TC", 2.0, 0.0, 60.0, "s", "low-pass time constant of the fed-forward wind"),
     ("CTL_REF_FF", 0.0, 0.0, 1.0, "", "set-point reference feed-forward fraction f"),
 )
-
-
-def reference_feedforward_gains(kd, x0, x0_slopes, fraction: float, layout):
-    """(Ka, Kv), each (3, m): the reference feed-forward's gains (module docstring) per
-    unit of set-point away from the trim's outputs and per unit rate of its ramp.
-
-    Parameters
-    ----------
-    kd : (3, N) array_like, the state gain in force
-    x0 : (N,) array_like, the trim in force (its attitude turns the rates into body axes)
-    x0_slopes : (N, m) array_like, X = d x0 / d r per output (a zero column: none)
-    fraction : float, f in [0, 1]
-    layout : module with the state indices (``firmware.state_layout``)
-
-    Examples
-    --------
-    One winch whose gain sees only its line length (2) and line speed (3); a climb pays
-    the line out 1.1 m per m: ``Ka = 2 x 1.1``, ``Kv = 3 x 1.1 + 1.1`` (the speed
-    state's reference and the command).
-
-    >>> import numpy as np
-    >>> from firmware import state_layout as sl
-    >>> kd = np.zeros((1, sl.N_STATE)); kd[0, sl.LU0], kd[0, sl.S0] = 2.0, 3.0
-    >>> x = np.zeros((sl.N_STATE, 1)); x[sl.LU0, 0], x[sl.ZD, 0] = 1.1, -1.0
-    >>> ka, kv = reference_feedforward_gains(kd, np.zeros(sl.N_STATE), x, 1.0, sl)
-    >>> print(ka.round(6), kv.round(6))
-    [[2.2]] [[4.4]]
-    """
-    if not 0.0 <= fraction <= 1.0:
-        raise ValueError(f"reference feed-forward fraction: expected 0..1, got {fraction}")
-    kd = np.asarray(kd, dtype=np.float64)
-    xs = np.asarray(x0_slopes, dtype=np.float64)
-    n_u = kd.shape[0]
-    lines = slice(layout.LU0, layout.LU0 + n_u)
-    speeds = slice(layout.S0, layout.S0 + n_u)
-    rate = np.zeros_like(xs)  # the states' rates per unit rate of each set-point
-    rate[speeds] = xs[lines]
-    phi, th, psi = (float(v) for v in np.asarray(x0, dtype=np.float64)[layout.ATTITUDE])
-    cf, sf, ct, st, cp, sp = (
-        np.cos(phi),
-        np.sin(phi),
-        np.cos(th),
-        np.sin(th),
-        np.cos(psi),
-        np.sin(psi),
-    )
-    # body-to-NED rotation (Z-Y-X Euler angles): the body velocity is R^T times the NED one
-    rot = np.array([
-        [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
-        [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
-        [-st, sf * ct, cf * ct],
-    ])  # fmt: skip
-    rate[layout.VEL_BODY] = rot.T @ xs[layout.XN : layout.ZD + 1]
-    dphi, dth, dpsi = xs[layout.PHI], xs[layout.THETA], xs[layout.PSI]
-    rate[layout.P] = dphi - st * dpsi  # the body rates of the Euler angles' rates
-    rate[layout.Q] = cf * dth + sf * ct * dpsi
-    rate[layout.R] = -sf * dth + cf * ct * dpsi
-    ka = fraction * (kd @ xs)
-    kv = fraction * (kd @ rate + xs[lines])
-    return ka, kv
 
 
 def wind_feedforward_gain(kd, x0_slope, fraction: float) -> np.ndarray:
@@ -290,7 +229,7 @@ class MultivariablePI:
 
     def set_reference_feedforward(self, Ka, Kv) -> None:
         """Set the reference feed-forward gains Ka (m/s per output unit) and Kv (m/s per
-        output unit per s), each (3, m) (:func:`reference_feedforward_gains`; both zero
+        output unit per s), each (3, m) (the module docstring's; both zero
         turn the term off)."""
         ka = np.asarray(Ka, dtype=np.float64).reshape(self.n_u, self.n_y)
         kv = np.asarray(Kv, dtype=np.float64).reshape(self.n_u, self.n_y)
@@ -484,6 +423,5 @@ def pi_step(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff, 
 
 
 __all__ = [
-    "FEEDFORWARD_PARAMS", "MultivariablePI", "lowpass_coefficient", "reference_feedforward_gains",
-    "wind_feedforward_gain",
+    "FEEDFORWARD_PARAMS", "MultivariablePI", "lowpass_coefficient", "wind_feedforward_gain",
 ]  # fmt: skip

@@ -25,7 +25,6 @@ from pathlib import Path
 
 import numpy as np
 
-from . import state_layout
 from .can.database import (
     AXIS_STATE_CLOSED_LOOP_CONTROL,
     AXIS_STATE_IDLE,
@@ -36,12 +35,7 @@ from .can.database import (
     turn_rate_to_motor_rps,
     turntable_message,
 )
-from .controller import (
-    MultivariablePI,
-    lowpass_coefficient,
-    reference_feedforward_gains,
-    wind_feedforward_gain,
-)  # fmt: skip
+from .controller import MultivariablePI, lowpass_coefficient, wind_feedforward_gain
 from .estimator import Estimator
 from .failsafe import (
     FREEZE_CHECKED,
@@ -876,13 +870,10 @@ class FlightController:
         if self.p["CTL_WIND_FF"] > 0:  # Kw = f Kd dx0/dw (firmware.controller)
             self.ctl.set_feedforward(wind_feedforward_gain(
                 k, self.schedule.x0_slope(self.wind_f, pitch), self.p["CTL_WIND_FF"]))  # fmt: skip
-        if self.p["CTL_REF_FF"] > 0:  # Ka = f Kd X, Kv (firmware.controller)
-            slopes = np.zeros((len(x0), 3))  # d x0 / d r: altitude, pitch; roll none
-            slopes[:, 0] = self.schedule.altitude_slope(self.wind_f, pitch)
-            slopes[:, 1] = self.schedule.x0_pitch_slope(self.wind_f, pitch)
-            self.ctl.set_reference_feedforward(
-                *reference_feedforward_gains(k, x0, slopes, self.p["CTL_REF_FF"], state_layout)
-            )
+        if self.p["CTL_REF_FF"] > 0:  # Ka, Kv made offline per point (firmware.controller)
+            f = self.p["CTL_REF_FF"]
+            ka, kv = self.schedule.reference_gains(self.wind_f, pitch)
+            self.ctl.set_reference_feedforward(f * ka, f * kv)
         elif self.ctl._ref_feedforward:  # turned off in flight
             self.ctl.set_reference_feedforward(np.zeros((3, 3)), np.zeros((3, 3)))
 

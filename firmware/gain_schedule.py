@@ -17,15 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .parameters import (
-    ALTITUDE_SLOPE_STATES,
-    N_OUT,
-    N_STATE,
-    N_WINCH,
-    altitude_slope_names,
-    schedule_names,
-)  # fmt: skip
-from .state_layout import ZD
+from .parameters import N_OUT, N_STATE, N_WINCH, reference_names, schedule_names
 
 
 class GainSchedule:
@@ -52,7 +44,7 @@ class GainSchedule:
                     np.array([params[k] for k in names["KI"]]).reshape(N_WINCH, N_OUT),
                     np.array([params[k] for k in names["X0"]]),
                     pitch,
-                    _altitude_slope(params, p),
+                    *_reference_gains(params, p),
                 )
             )
         pitches = sorted(set(t[5] for t in pts))
@@ -93,29 +85,21 @@ class GainSchedule:
         hi = self.layers[j].at(wind)
         return tuple((1.0 - f) * a + f * b for a, b in zip(lo, hi, strict=True))
 
-    def altitude_slope(self, wind: float, pitch: float | None = None) -> np.ndarray:
-        """d x0 / d h (N,) at a wind speed (m/s) (and pitch set-point, rad), interpolated
-        as :meth:`at` interpolates x0; zero but for z (-1 per m) where the schedule carries
-        no altitude slope (``SCH<p>_XH_*``, optional)."""
+    def reference_gains(self, wind: float, pitch: float | None = None):
+        """(KA, KV), each (3, 3), the reference feed-forward's gains at a wind speed (m/s)
+        and pitch set-point (rad), interpolated as :meth:`at` interpolates the gains; zero
+        where the schedule carries none (``SCH<p>_KA*``, ``SCH<p>_KV*``, optional)."""
         i, j, f = self._pitch_blend(pitch)
-        lo = self.layers[i].altitude_slope(wind)
-        return lo if f == 0.0 else (1.0 - f) * lo + f * self.layers[j].altitude_slope(wind)
-
-    def x0_pitch_slope(self, wind: float, pitch: float | None) -> np.ndarray:
-        """d x0 / d pitch (N, per rad) at a wind speed (m/s) and pitch set-point (rad): the
-        secant of the trim between the two layers around the pitch; zero with one layer
-        or outside the layers (x0 is held there), as :meth:`x0_slope` over wind."""
-        pv = self.pitch
-        if len(pv) < 2 or pitch is None or pitch < pv[0] or pitch > pv[-1]:
-            return np.zeros(N_STATE)
-        i = int(min(max(np.searchsorted(pv, pitch, side="right") - 1, 0), len(pv) - 2))
-        lo, hi = self.layers[i].at(wind)[3], self.layers[i + 1].at(wind)[3]
-        return (hi - lo) / (pv[i + 1] - pv[i])
+        lo = self.layers[i].reference_gains(wind)
+        if f == 0.0:
+            return lo
+        hi = self.layers[j].reference_gains(wind)
+        return tuple((1.0 - f) * a + f * b for a, b in zip(lo, hi, strict=True))
 
     @property
-    def has_altitude_slope(self) -> bool:
-        """Whether any point carries an altitude slope (else the feed-forward has none)."""
-        return any(np.any(lay.XH[:, list(ALTITUDE_SLOPE_STATES)] != 0.0) for lay in self.layers)
+    def has_reference_gains(self) -> bool:
+        """Whether any point carries reference feed-forward gains."""
+        return any(np.any(lay.KA != 0.0) or np.any(lay.KV != 0.0) for lay in self.layers)
 
     def x0_slope(self, wind: float, pitch: float | None = None) -> np.ndarray:
         """d x0 / d w (N,) at a wind speed (m/s) (and pitch set-point, rad): the secant of
@@ -135,7 +119,8 @@ class _Layer:
         self.KP = np.stack([t[2] for t in pts])
         self.KI = np.stack([t[3] for t in pts])
         self.X0 = np.stack([t[4] for t in pts])
-        self.XH = np.stack([t[6] for t in pts])
+        self.KA = np.stack([t[6] for t in pts])
+        self.KV = np.stack([t[7] for t in pts])
 
     def _bracket(self, wind: float):
         """(i, j, f): the points around a wind and the weight of the upper one."""
@@ -158,10 +143,10 @@ class _Layer:
 
         return lerp(self.K), lerp(self.KP), lerp(self.KI), lerp(self.X0)
 
-    def altitude_slope(self, wind: float) -> np.ndarray:
-        """d x0 / d h (N,) at a wind speed (m/s), interpolated as x0 is."""
+    def reference_gains(self, wind: float):
+        """(KA, KV) at a wind speed (m/s), interpolated as the gains are."""
         i, j, f = self._bracket(wind)
-        return (1.0 - f) * self.XH[i] + f * self.XH[j]
+        return ((1.0 - f) * self.KA[i] + f * self.KA[j], (1.0 - f) * self.KV[i] + f * self.KV[j])
 
     def x0_slope(self, wind: float) -> np.ndarray:
         """d x0 / d w (N,) at a wind speed (m/s): (X0[j] - X0[i]) / (w[j] - w[i]) for the
@@ -173,13 +158,12 @@ class _Layer:
         return (self.X0[i + 1] - self.X0[i]) / (w[i + 1] - w[i])
 
 
-def _altitude_slope(params, point: int) -> np.ndarray:
-    """Point ``point``'s d x0 / d h (N,) from its ``SCH<p>_XH_*`` (zero where absent), z -1."""
-    slope = np.zeros(N_STATE)
-    for j, name in zip(ALTITUDE_SLOPE_STATES, altitude_slope_names(point), strict=True):
+def _reference_gains(params, point: int) -> tuple[np.ndarray, np.ndarray]:
+    """Point ``point``'s (KA, KV) (3, 3) from its parameters (zero where absent)."""
+    out = []
+    for names in reference_names(point).values():
         try:
-            slope[j] = float(params[name])
-        except KeyError:  # a schedule written before the altitude slope
-            slope[j] = 0.0
-    slope[ZD] = -1.0
-    return slope
+            out.append(np.array([float(params[n]) for n in names]).reshape(N_WINCH, N_OUT))
+        except KeyError:  # a schedule written before the reference feed-forward
+            out.append(np.zeros((N_WINCH, N_OUT)))
+    return out[0], out[1]

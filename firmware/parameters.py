@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .controller import FEEDFORWARD_PARAMS
-from .state_layout import LU0, N_OUT, N_STATE, XN  # noqa: F401 (the schedule's shapes)
+from .state_layout import N_OUT, N_STATE  # noqa: F401 (the schedule's shapes)
 from .tension_governor import PARAMETERS as _GOVERNOR_PARAMETERS
 
 N_WINCH = 3
@@ -196,17 +196,15 @@ def schedule_names(point: int) -> dict[str, list[str]]:
     }
 
 
-#: The trim states whose altitude slope d x0 / d h a schedule point carries (the downwind
-#: position and the three line lengths; z moves by -1 per m, the rest not at all:
-#: ``plant_sim.trim.altitude_slope``, checked in the tests). The altitude feed-forward of
-#: :mod:`firmware.controller` moves the state reference with the altitude set-point.
-ALTITUDE_SLOPE_STATES = (XN, LU0, LU0 + 1, LU0 + 2)
-
-
-def altitude_slope_names(point: int) -> list[str]:
-    """Parameter names of point ``point``'s altitude slope, in ALTITUDE_SLOPE_STATES order.
-    Optional: a schedule without them has no altitude feed-forward (zero slope)."""
-    return [f"SCH{point}_XH_{j:02d}" for j in ALTITUDE_SLOPE_STATES]
+def reference_names(point: int) -> dict[str, list[str]]:
+    """Parameter names of point ``point``'s reference feed-forward gains, (3 x 3) each:
+    ``KA`` per unit of set-point away from the trim's outputs and ``KV`` per unit rate of
+    its ramp (``tools/design/reference_feedforward.py``; :mod:`firmware.controller`).
+    Optional: a schedule without them has no reference feed-forward."""
+    p = f"SCH{point}_"
+    return {
+        g: [f"{p}{g}{i}_{j}" for i in range(N_WINCH) for j in range(N_OUT)] for g in ("KA", "KV")
+    }
 
 
 def _schedule_definitions() -> list[ParamDef]:
@@ -234,8 +232,11 @@ def _schedule_definitions() -> list[ParamDef]:
                  for n in names["KI"]]  # fmt: skip
         defs += [d(n, 0.0, -1e5, 1e5, "state unit", f"point {point}: trim state")
                  for n in names["X0"]]  # fmt: skip
-        defs += [d(n, 0.0, -100.0, 100.0, "state unit per m", f"point {point}: trim per m of "
-                   "altitude") for n in altitude_slope_names(point)]  # fmt: skip
+        ref = reference_names(point)
+        defs += [d(n, 0.0, -big, big, "m/s per output unit", f"point {point}: reference "
+                   "feed-forward") for n in ref["KA"]]  # fmt: skip
+        defs += [d(n, 0.0, -big, big, "m/s per output unit/s", f"point {point}: ramp "
+                   "feed-forward") for n in ref["KV"]]  # fmt: skip
     return defs
 
 

@@ -1,10 +1,10 @@
-"""The trim's altitude slope d x0 / d h (``plant_sim.trim.altitude_slope``, the altitude
-feed-forward's reference) against the tethers' geometry: with the attitude held, a climb
-moves every attachment as the body origin moves, so each tether's length changes by the
-projection of that motion on the tether (-e . dp/dh, e from the shroud to its winch), up
-to its stretch (T / EA ~ 1e-3 here). z moves by -1 per m, and nothing moves but the
-downwind position and the line lengths: the four entries the firmware carries
-(``firmware.parameters.ALTITUDE_SLOPE_STATES``) lose nothing."""
+"""The trim's altitude slope d x0 / d h (``plant_sim.trim.altitude_slope``: the
+nonlinear model's own answer that the reference feed-forward's linear Nx is checked
+against) against the tethers' geometry: with the attitude held, a climb moves every
+attachment as the body origin moves, so each tether's length changes by the projection
+of that motion on the tether (-e . dp/dh, e from the shroud to its winch), up to its
+stretch (T / EA ~ 1e-3 here). z moves by -1 per m, and nothing moves but the downwind
+position and the line lengths."""
 
 from __future__ import annotations
 
@@ -13,7 +13,6 @@ import math
 import numpy as np
 import pytest
 
-from firmware.parameters import ALTITUDE_SLOPE_STATES
 from plant_sim.state import LU0, XN, ZD
 from plant_sim.trim import _tether_geometry, altitude_slope, trim
 from plant_sim.vehicle import load_vehicle
@@ -24,7 +23,7 @@ def test_altitude_slope_is_the_climb_along_the_tethers(wind, pitch_deg):
     tr = trim(load_vehicle(), wind, 150.0, math.radians(pitch_deg))
     slope = altitude_slope(tr)
     assert slope[ZD] == pytest.approx(-1.0, abs=1e-6)
-    others = [j for j in range(slope.size) if j not in ALTITUDE_SLOPE_STATES and j != ZD]
+    others = [j for j in range(slope.size) if j not in (XN, ZD, LU0, LU0 + 1, LU0 + 2)]
     assert np.max(np.abs(slope[others])) < 1e-5
     assert slope[XN] < -0.05  # downwind is -x here: the climb drifts downwind
     _, e, _, _ = _tether_geometry(tr.state, tr.params)

@@ -620,7 +620,7 @@ def run(args) -> int:
             raise
         log.warning("schedule plot skipped: %s", exc)
         schedule = [d]
-    params = schedule_params(schedule if args.schedule else [d], vehicle)
+    params = schedule_params(schedule if args.schedule else [d])
     # roll on where any point of the schedule controls it (the split designs leave it out
     # at some winds only: the zero columns there say so)
     designs = schedule if args.schedule else [d]

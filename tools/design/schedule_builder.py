@@ -17,13 +17,12 @@ import math
 import numpy as np
 
 from firmware.parameters import (
-    ALTITUDE_SLOPE_STATES,
     MAX_SCHEDULE_POINTS,
     N_OUT,
-    altitude_slope_names,
+    reference_names,
     schedule_names,
 )
-from plant_sim.trim import Trim, altitude_slope, trim
+from plant_sim.trim import Trim, trim
 from plant_sim.vehicle import P_BASE_HEADING, P_WINCH_NED, Vehicle
 from tools.design.control_design import Design, bryson_weights, design
 from tools.design.linearise import linearise
@@ -199,17 +198,17 @@ def _without_roll(tr, outputs, dt, kw, why: dict) -> Design:
     return d
 
 
-def schedule_params(designs: list[Design], vehicle: Vehicle | None = None) -> dict[str, float]:
+def schedule_params(designs: list[Design]) -> dict[str, float]:
     """The firmware's schedule parameters for these designs (roll column zero when the
-    design has no roll output); with ``vehicle`` (the designs' own) also each point's
-    altitude slope d x0 / d h (``plant_sim.trim.altitude_slope``, the altitude
-    feed-forward's), which costs two trims a point."""
+    design has no roll output), with each point's reference feed-forward gains
+    (``tools/design/reference_feedforward.py``)."""
+    from tools.design.reference_feedforward import reference_gains
+
     params: dict[str, float] = {"SCH_COUNT": float(len(designs))}
     for p, d in enumerate(designs):
-        if vehicle is not None:
-            slope = altitude_slope(trim(vehicle, d.wind_speed, d.altitude, d.pitch, d.roll))
-            params.update({n: float(slope[j]) for n, j in zip(
-                altitude_slope_names(p), ALTITUDE_SLOPE_STATES, strict=True)})  # fmt: skip
+        ref = reference_names(p)
+        for group, gain in zip(("KA", "KV"), reference_gains(d), strict=True):
+            params.update(zip(ref[group], gain.ravel(), strict=True))
         names = schedule_names(p)
         kp = np.zeros((3, N_OUT))
         ki = np.zeros((3, N_OUT))

@@ -69,7 +69,7 @@ def prepare_params(scenario: Scenario, out_dir: Path, gains: str | None) -> tupl
         print("  designing the gain schedule (trim + LQR + PI at each wind speed) ...", flush=True)
         designs = build_schedule(vehicle)
         gains_path = out_dir / "gains.parm"
-        write_parm(gains_path, schedule_params(designs, vehicle), "gain schedule made by lta hil")
+        write_parm(gains_path, schedule_params(designs), "gain schedule made by lta hil")
     else:
         gains_path = Path(gains)
     rig_path = out_dir / "rig.parm"
