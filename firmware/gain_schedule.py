@@ -76,30 +76,23 @@ class GainSchedule:
         """(K, Kp, Ki, x0) at a wind speed (m/s) and, with layers, a pitch set-point (rad):
         linear in wind within each layer, then linear in pitch between the two layers
         around it (bilinear on a grid). One layer: the wind interpolation alone."""
-        if len(self.layers) == 1:
-            return self.layers[0].at(wind)
-        i, j, f = self._pitch_blend(pitch)
-        lo = self.layers[i].at(wind)
-        if f == 0.0:
-            return lo
-        hi = self.layers[j].at(wind)
-        return tuple((1.0 - f) * a + f * b for a, b in zip(lo, hi, strict=True))
+        return self._blend(pitch, lambda layer: layer.at(wind))
 
     def reference_gains(self, wind: float, pitch: float | None = None):
         """(KA, KV), each (3, 3), the reference feed-forward's gains at a wind speed (m/s)
         and pitch set-point (rad), interpolated as :meth:`at` interpolates the gains; zero
         where the schedule carries none (``SCH<p>_KA*``, ``SCH<p>_KV*``, optional)."""
+        return self._blend(pitch, lambda layer: layer.reference_gains(wind))
+
+    def _blend(self, pitch, of_layer):
+        """``of_layer(layer)`` (a tuple of arrays) linear in pitch between the two layers
+        around ``pitch`` (the nearest outside them; one layer: its own)."""
         i, j, f = self._pitch_blend(pitch)
-        lo = self.layers[i].reference_gains(wind)
+        lo = of_layer(self.layers[i])
         if f == 0.0:
             return lo
-        hi = self.layers[j].reference_gains(wind)
+        hi = of_layer(self.layers[j])
         return tuple((1.0 - f) * a + f * b for a, b in zip(lo, hi, strict=True))
-
-    @property
-    def has_reference_gains(self) -> bool:
-        """Whether any point carries reference feed-forward gains."""
-        return any(np.any(lay.KA != 0.0) or np.any(lay.KV != 0.0) for lay in self.layers)
 
     def x0_slope(self, wind: float, pitch: float | None = None) -> np.ndarray:
         """d x0 / d w (N,) at a wind speed (m/s) (and pitch set-point, rad): the secant of
