@@ -152,10 +152,16 @@ class PlantCodec:
         return can.Message(arbitration_id=mc.frame_id, is_extended_id=mc.is_extended, data=data)
 
     def group_packer(self, codecs: list[MessageCodec], picks: list[list[int]]):
-        """``pack(values) -> payloads`` of several messages at once (see
+        """``pack(values) -> frames`` of several messages at once (see
         :func:`firmware.can.codegen.compile_group`; saturating, a NaN refused:
-        PlantCanError)."""
-        pack, _ = compile_group(codecs, picks)
+        PlantCanError): the frames :meth:`make_frame` would make of the payloads."""
+        frame = self.frame_type
+        if frame is None:
+
+            def frame(frame_id, is_extended, _dlc, data):
+                return can.Message(arbitration_id=frame_id, is_extended_id=is_extended, data=data)
+
+        pack, _ = compile_group(codecs, picks, frame=frame)
 
         def packer(values):
             try:

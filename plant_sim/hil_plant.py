@@ -182,11 +182,9 @@ class HilPlant:
             # The lean path: one compiled reading, each frame's values picked by index.
             vals = self.sensors.values(self.x, self.ucmd, self.wind[step_idx]).tolist()
             vals.append(0)  # the load cells' Status
-            pack, mcs, n_sensors = self._plan(codec, names)
-            payloads = pack(vals)  # the sensor frames, then the three encoder estimates
-            make = codec.make_frame
-            frames = [make(mc, d) for mc, d in zip(mcs, payloads, strict=True)]
-            msgs, enc_frames = frames[:n_sensors], frames[n_sensors:]
+            pack, _, n_sensors = self._plan(codec, names)
+            frames = pack(vals)  # the sensor frames, then the three encoder estimates
+            msgs, enc_frames = list(frames[:n_sensors]), frames[n_sensors:]
             self.tension_true = np.array(vals[V_TENSION_TRUE : V_TENSION_TRUE + 3])
         else:
             reading = self.sensors.read(self.x, self.ucmd, self.wind[step_idx])

@@ -281,15 +281,19 @@ def compile_message(msg: Message) -> MessageCodec:
     )
 
 
-def compile_group(codecs, picks) -> tuple[object, str]:
+def compile_group(codecs, picks, frame=None) -> tuple[object, str]:
     """Generate one function that packs several messages at once, saturating as
     ``pack_saturated`` does: ``pack_group(values) -> tuple of payloads``, message ``i``'s
     signal ``j`` taken from ``values[picks[i][j]]``; ValueError (naming the signal) for a
     NaN. A period's sensor frames are packed by one call (the arithmetic of each message's
     ``pack``, from the same generator). Returns (the function, its source).
+
+    With ``frame`` (a callable ``frame(frame_id, is_extended, dlc, data)``, e.g. a frame
+    type) the function returns the frames themselves, ``frame(...)`` of each payload: the
+    per-frame wrapping done in the generated code, not by a call a frame.
     """
     lines = ["def pack_group(values):"]
-    scope: dict = {"_int_raw": _int_raw}
+    scope: dict = {"_int_raw": _int_raw, "_frame": frame}
     outs = []
     for i, (mc, pick) in enumerate(zip(codecs, picks, strict=True)):
         if len(pick) != len(mc.signals):
@@ -307,7 +311,10 @@ def compile_group(codecs, picks) -> tuple[object, str]:
             ]
         fmt = _struct_format(mc.message)
         scope[f"_S{i}"] = struct.Struct(fmt) if fmt else None
-        outs.append(_pack_expr(mc.message, args, f"_S{i}"))
+        payload = _pack_expr(mc.message, args, f"_S{i}")
+        if frame is not None:
+            payload = f"_frame({mc.frame_id}, {mc.is_extended}, {mc.length}, {payload})"
+        outs.append(payload)
     lines.append(f"    return ({', '.join(outs)}{',' if len(outs) == 1 else ''})")
     source = "\n".join(lines) + "\n"
     names = "+".join(mc.name for mc in codecs)

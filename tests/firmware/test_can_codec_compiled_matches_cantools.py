@@ -170,6 +170,8 @@ def test_a_group_packs_each_message_as_its_own_pack_saturated():
         n += len(mc.signals)
     pack, source = compile_group(codecs, picks)
     assert "def pack_group(values):" in source
+    # with a frame type: the same payloads, each in the frame of its message
+    pack_frames, _ = compile_group(codecs, picks, frame=lambda *a: a)
     for _ in range(300):
         values = []
         for mc in codecs:
@@ -183,6 +185,10 @@ def test_a_group_packs_each_message_as_its_own_pack_saturated():
             for mc, pick in zip(codecs, picks, strict=True)
         ]
         assert list(got) == want
+        assert list(pack_frames(values)) == [
+            (mc.frame_id, mc.is_extended, mc.length, d) for mc, d in zip(codecs, want, strict=True)
+        ]
+        assert all(len(d) == mc.length for mc, d in zip(codecs, want, strict=True))
     values[picks[3][0]] = math.nan
     with pytest.raises(ValueError, match=f"{codecs[3].name}.{codecs[3].signals[0]}: NaN"):
         pack(values)
