@@ -226,6 +226,7 @@ class FlightController:
         self._last_bytes: dict[str, tuple[bytes, int]] = {}  # freeze check
         self._dispatch = self._dispatch_table()
         self._input_vel = [self.codec.compiled[f"Winch{n}_Set_Input_Vel"] for n in (1, 2, 3)]
+        self._input_vel_frames = self.codec.group_frames(self._input_vel)
         self._tt_input_vel = self.codec.compiled[turntable_message("Set_Input_Vel")]
         self.scheduler = Scheduler(
             tasks, self.rate, exec_clock=exec_clock, record_jitter=realtime,
@@ -635,12 +636,13 @@ class FlightController:
 
     def _send_commands(self):
         live = self.armed and self.mode != STANDBY
-        frames = []
-        for i in range(3):
-            v = self.commands[i] if live and i not in self.fs.idle_winches else 0.0
-            self.line_speed_sent[i] = v
-            rps = v / self.metres_per_rev
-            frames.append(self.codec.frame(self._input_vel[i], rps, 0.0))
+        idle, mpr = self.fs.idle_winches, self.metres_per_rev
+        # Python floats of the float64 commands: the same quotients as numpy's scalars
+        sent = [v if live and i not in idle else 0.0 for i, v in enumerate(self.commands.tolist())]
+        self.line_speed_sent[:] = sent
+        v0, v1, v2 = sent
+        # the three Set_Input_Vel frames (Input_Vel, Input_Torque_FF) in one generated call
+        frames = self._input_vel_frames([v0 / mpr, 0.0, v1 / mpr, 0.0, v2 / mpr, 0.0])
         send_all = getattr(self.bus, "send_all", None)  # a bus that sends several at once
         if send_all is not None:
             send_all(frames)

@@ -281,7 +281,7 @@ def compile_message(msg: Message) -> MessageCodec:
     )
 
 
-def compile_group(codecs, picks, frame=None) -> tuple[object, str]:
+def compile_group(codecs, picks, frame=None, strict: bool = False) -> tuple[object, str]:
     """Generate one function that packs several messages at once, saturating as
     ``pack_saturated`` does: ``pack_group(values) -> tuple of payloads``, message ``i``'s
     signal ``j`` taken from ``values[picks[i][j]]``; ValueError (naming the signal) for a
@@ -291,6 +291,10 @@ def compile_group(codecs, picks, frame=None) -> tuple[object, str]:
     With ``frame`` (a callable ``frame(frame_id, is_extended, dlc, data)``, e.g. a frame
     type) the function returns the frames themselves, ``frame(...)`` of each payload: the
     per-frame wrapping done in the generated code, not by a call a frame.
+
+    With ``strict`` a value outside its signal's range (or a NaN) is not saturated but
+    refused, as ``in_range`` refuses it (ValueError naming the signal): the firmware's
+    policy for its own commands.
     """
     lines = ["def pack_group(values):"]
     scope: dict = {"_int_raw": _int_raw, "_frame": frame}
@@ -302,6 +306,14 @@ def compile_group(codecs, picks, frame=None) -> tuple[object, str]:
         for j, (a, k) in enumerate(zip(args, pick, strict=True)):
             lo, hi = f"_lo{i}_{j}", f"_hi{i}_{j}"
             scope[lo], scope[hi] = mc.minimum[j], mc.maximum[j]
+            if strict:
+                what = f"{mc.name}.{mc.signals[j]}: outside the signal's range"
+                lines += [
+                    f"    {a} = values[{int(k)}]",
+                    f"    if not {lo} <= {a} <= {hi}:",
+                    f"        raise ValueError({what!r})",
+                ]
+                continue
             what = f"{mc.name}.{mc.signals[j]}: NaN cannot be encoded"
             lines += [
                 f"    {a} = values[{int(k)}]",

@@ -32,7 +32,7 @@ import can
 import cantools
 from cantools.database.can import Database, Message
 
-from .codegen import CodegenError, MessageCodec, compile_database
+from .codegen import CodegenError, MessageCodec, compile_database, compile_group
 
 DBC_NAME = "lta_hil.dbc"
 
@@ -429,6 +429,33 @@ class CanCodec:
                 f"[{mc.minimum[i]}, {mc.maximum[i]}]"
             )
         return self._message(mc, mc.pack(*values))
+
+    def group_frames(self, codecs: list[MessageCodec]):
+        """``frames(values) -> tuple of frames``: :meth:`frame` of each message of
+        ``codecs`` in one generated call (:func:`~firmware.can.codegen.compile_group`,
+        strict), ``values`` every message's values in signal order, one after another.
+        A value outside its range raises :meth:`frame`'s CanDatabaseError."""
+        picks, n = [], 0
+        for mc in codecs:
+            picks.append(list(range(n, n + len(mc.signals))))
+            n += len(mc.signals)
+        frame_type = self._frame_type or (
+            lambda fid, ext, dlc, data: can.Message(
+                arbitration_id=fid, is_extended_id=ext, dlc=dlc, data=data
+            )
+        )
+        pack, _ = compile_group(codecs, picks, frame=frame_type, strict=True)
+
+        def frames(values):
+            try:
+                return pack(values)
+            except ValueError:  # frame() names the signal and its range
+                return tuple(
+                    self.frame(mc, *(values[k] for k in pick))
+                    for mc, pick in zip(codecs, picks, strict=True)
+                )
+
+        return frames
 
     def classify(self, msg: can.Message) -> MessageCodec:
         """The compiled message of a received frame, after the checks that make it

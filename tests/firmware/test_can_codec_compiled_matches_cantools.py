@@ -192,3 +192,40 @@ def test_a_group_packs_each_message_as_its_own_pack_saturated():
     values[picks[3][0]] = math.nan
     with pytest.raises(ValueError, match=f"{codecs[3].name}.{codecs[3].signals[0]}: NaN"):
         pack(values)
+
+
+@pytest.mark.parametrize("light", [False, True], ids=["can.Message", "Frame"])
+def test_group_frames_are_the_frames_of_frame_one_by_one(light):
+    """``CanCodec.group_frames`` (the firmware's three Set_Input_Vel in one generated call)
+    gives the frames ``CanCodec.frame`` gives one message at a time, over values inside and
+    at the ends of each range; a value beyond its range or a NaN raises ``frame``'s error."""
+    from tools.rig.inproc_bus import Frame
+
+    codec = CanCodec(frame_type=Frame if light else None)
+    rng = random.Random(141)
+    codecs = [codec.compiled[m.name] for m in MESSAGES[:6]]
+    frames = codec.group_frames(codecs)
+
+    def key(m):
+        return (m.arbitration_id, m.is_extended_id, m.dlc, bytes(m.data), type(m))
+
+    for _ in range(300):
+        values, each = [], []
+        for mc in codecs:
+            v = [
+                rng.choice([lo, hi, rng.uniform(lo, hi)]) if math.isfinite(hi - lo) else 0.0
+                for lo, hi in zip(mc.minimum, mc.maximum, strict=True)
+            ]
+            v = [x if s.conversion.is_float or s.scale != 1 else round(x)
+                 for x, s in zip(v, mc.message.signals, strict=True)]  # fmt: skip
+            values += v
+            each.append(codec.frame(mc, *v))
+        assert [key(m) for m in frames(values)] == [key(m) for m in each]
+    for bad in (math.nan, codecs[2].maximum[0] + 1.0):
+        at = sum(len(mc.signals) for mc in codecs[:2])
+        values[at] = bad
+        with pytest.raises(CanDatabaseError) as got:
+            frames(values)
+        with pytest.raises(CanDatabaseError) as want:
+            codec.frame(codecs[2], *values[at : at + len(codecs[2].signals)])
+        assert str(got.value) == str(want.value)
