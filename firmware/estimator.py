@@ -128,6 +128,7 @@ class Estimator:
         # stand-ins for body_and_lengths' arguments that a period does not use
         self._no_winch, self._no_pos = np.zeros((3, 3)), np.zeros(3)
         self._no_lines = np.zeros(3, dtype=bool)
+        self._length_pos, self._length_fresh = np.zeros(3), np.zeros(3, dtype=bool)
         # The compiled kernel is loaded (or compiled) now, not in the first control period.
         z3, z33 = np.zeros(3), np.zeros((3, 3))
         body_and_lengths(z3, z3, z3, 1.0, True, z3.copy(), z3.copy(), np.zeros(18), 0.0, z3,
@@ -279,11 +280,13 @@ class Estimator:
         if self.base_turn != 0.0:  # the winches turn with the base
             c, s = math.cos(self.base_turn), math.sin(self.base_turn)
             winch = winch @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-        pos_f = self.pos_f
-        pos = np.array((pos_f[0], pos_f[1], -self.h))
-        fresh = np.array(
-            [seen is not None and (t_us - seen) * 1e-6 <= stale for seen in self.tension_t_us]
-        )
+        # into arrays kept for the purpose (the kernel reads them at once; none is kept)
+        pos, fresh, pos_f = self._length_pos, self._length_fresh, self.pos_f
+        pos[0], pos[1], pos[2] = pos_f[0], pos_f[1], -self.h
+        s0, s1, s2 = self.tension_t_us
+        fresh[0] = s0 is not None and (t_us - s0) * 1e-6 <= stale
+        fresh[1] = s1 is not None and (t_us - s1) * 1e-6 <= stale
+        fresh[2] = s2 is not None and (t_us - s2) * 1e-6 <= stale
         return min(1.0, dt / tc), winch, pos, fresh
 
     # ----------------------------------------------------------------- fallbacks
