@@ -460,6 +460,22 @@ class FlightController:
                 return
         entry[0](msg)
 
+    def on_frames(self, frames) -> None:
+        """:meth:`on_frame` of each of ``frames`` in order (a period's, drained at once):
+        the same checks and paths, with the per-frame lookups made once for the lot."""
+        counters, get = self.counters, self._dispatch.get
+        for msg in frames:
+            counters.frames += 1
+            entry = get((msg.arbitration_id, bool(msg.is_extended_id)))
+            if (
+                entry is None or msg.is_error_frame or msg.is_remote_frame or msg.is_fd
+                or len(msg.data) != entry[1] or msg.dlc != entry[1]
+            ):  # fmt: skip
+                counters.frames -= 1  # on_frame counts it again
+                self.on_frame(msg)
+                continue
+            entry[0](msg)
+
     def _on_anemometer(self, t_us: int, v) -> None:
         w = v[0]
         if math.isfinite(w):

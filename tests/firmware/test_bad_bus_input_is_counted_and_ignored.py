@@ -215,3 +215,53 @@ def test_flood_over_the_hub_between_two_processes(params, clean, tmp_path):
     assert fw["scheduler"]["ticks"] == sc.n_periods
     assert fw["sync_gaps"] == 0
     assert (tmp_path / "truth.csv").read_bytes() == clean[0]
+
+
+def test_on_frames_is_on_frame_one_by_one(params, tmp_path):
+    """``FlightController.on_frames`` (the in-process loop's: a period's frames at once)
+    leaves the firmware as ``on_frame`` of each frame in turn does: a twin controller fed
+    every batch frame by frame, junk among them, ends with the same state, commands,
+    counters and events."""
+    from firmware.flight_controller import FlightController
+    from tools.rig.closed_loop import firmware_params, mission_of
+    from tools.rig.inproc_bus import Frame, InProcessBus
+
+    sc = load_scenario(SHORT)
+    rng = random.Random(1414)
+    twin_bus = InProcessBus(f"on-frames-twin-{id(tmp_path)}")  # no peer: what it sends is lost
+    twin = FlightController(
+        firmware_params(params[2], sc.control_rate), twin_bus,
+        codec=CanCodec(frame_type=Frame), mission=mission_of(sc), autostart=True,
+    )  # fmt: skip
+    batches = []
+
+    def attach(fc):
+        batch = fc.on_frames
+
+        def both(frames):
+            batches.append(len(frames))
+            batch(frames)
+            for m in frames:
+                twin.on_frame(m)
+            assert (twin.commands == fc.commands).all()
+
+        fc.on_frames = both
+        attach.fc = fc
+
+    def on_period(k, bus):
+        if k % 7 == 0:
+            for m in unknown_frames(rng, 2) + error_frames(1) + malformed_known(rng)[:3]:
+                bus.send(m)
+        while bus.recv(0) is not None:
+            pass
+
+    run_in_process(sc, params[2], None, attach=attach, on_period=on_period, duration=3.0)
+    fc = attach.fc
+    assert max(batches) > 10  # whole periods went through on_frames
+    assert (twin.est.x == fc.est.x).all() and (twin.commands == fc.commands).all()
+    a, b = fc.status(), twin.status()
+    for s in (a, b):
+        s.pop("scheduler")
+    assert a == b and a["unknown_frames"] > 0 and a["bad_frames"] > 0
+    twin.close()
+    twin_bus.shutdown()

@@ -118,8 +118,7 @@ def run_in_process(
                 while third is not None and third.recv(0) is not None:
                     pass  # the tap's own copy of the traffic: not kept
             while frames := fw_drain():
-                for m in frames:
-                    fc.on_frame(m)
+                fc.on_frames(frames)
             while frames := plant_drain():
                 for m in frames:
                     node.receive(m)
