@@ -131,12 +131,17 @@ class HilPlant:
         self.tension_true = np.full(3, np.nan)  # the tensions of the last reading, N
         self._plans: dict = {}
 
-    def _plan(self, codec: PlantCodec, names: tuple[str, ...]) -> tuple:
-        """(packer, messages, number of sensor messages): one generated function that
-        packs the frames of ``names`` and then the three drives' encoder estimates from
-        the reading of :meth:`SensorSuite.values` (:meth:`PlantCodec.group_packer`), and
-        the compiled messages of those payloads, in order (made once per codec)."""
-        key = (id(codec), names)
+    def _plan(self, codec: PlantCodec, slow: bool):
+        """``pack(values) -> frames``: one generated function that makes every frame of a
+        period in :meth:`frames`' order (:meth:`PlantCodec.group_packer`): the sensor
+        frames (with the anemometer's when ``slow``), each drive's encoder estimates (and
+        heartbeat when ``slow``), the turntable's, then the sync. ``values`` is the
+        reading of :meth:`SensorSuite.values` as a list, a 0 appended (the load cells'
+        Status, the heartbeats' unused fields), then (``slow``: each winch drive's
+        Axis_Error and Axis_State), the turntable's Pos_Estimate and Vel_Estimate,
+        (``slow``: its Axis_Error and Axis_State), the sync's Sim_Time_us and
+        Frame_Counter. Made once per codec and kind of period."""
+        key = (id(codec), slow)
         plan = self._plans.get(key)
         if plan is None:
             index = {
@@ -145,12 +150,28 @@ class HilPlant:
             for n in range(3):
                 index[(f"LoadCell{n + 1}", "Tension")] = V_TENSION + n
                 index[(f"LoadCell{n + 1}", "Status")] = N_VALUES  # the 0 appended
-            sensors = codec.sensor_codecs(names)
+            sensors = codec.sensor_codecs(SLOW_SENSOR_FRAMES if slow else SENSOR_FRAMES)
+            mcs = list(sensors)
             picks = [[index[(mc.name, s)] for s in mc.signals] for mc in sensors]
-            encoders = [enc for enc, _ in codec.drive_codecs]
-            picks += [[V_ENCODERS + 2 * i, V_ENCODERS + 2 * i + 1] for i in range(3)]
-            mcs = [*sensors, *encoders]
-            plan = self._plans[key] = (codec.group_packer(mcs, picks), mcs, len(sensors))
+            extra = N_VALUES + 1  # the next value after the 0
+            for i, (enc, beat) in enumerate(codec.drive_codecs):
+                mcs.append(enc)
+                picks.append([V_ENCODERS + 2 * i, V_ENCODERS + 2 * i + 1])
+                if slow:
+                    mcs.append(beat)  # Axis_Error, Axis_State, then two zeros
+                    picks.append([extra + 2 * i, extra + 2 * i + 1, N_VALUES, N_VALUES])
+            extra += 6 if slow else 0
+            tt_enc, tt_beat = codec.turntable_codecs
+            mcs.append(tt_enc)
+            picks.append([extra, extra + 1])
+            extra += 2
+            if slow:
+                mcs.append(tt_beat)
+                picks.append([extra, extra + 1, N_VALUES, N_VALUES])
+                extra += 2
+            mcs.append(codec.sync_codec)
+            picks.append([extra, extra + 1])
+            plan = self._plans[key] = codec.group_packer(mcs, picks)
         return plan
 
     @property
@@ -179,36 +200,44 @@ class HilPlant:
         slow = self.k % self._slow_every == 0
         names = SLOW_SENSOR_FRAMES if slow else SENSOR_FRAMES
         if inj is None:
-            # The lean path: one compiled reading, each frame's values picked by index.
+            # The lean path: one compiled reading, then every frame of the period from one
+            # generated call, each frame's values picked by index (a drive is silent only
+            # under a fault injector, whose path is the general one below).
             vals = self.sensors.values(self.x, self.ucmd, self.wind[step_idx]).tolist()
-            vals.append(0)  # the load cells' Status
-            pack, _, n_sensors = self._plan(codec, names)
-            frames = pack(vals)  # the sensor frames, then the three encoder estimates
-            msgs, enc_frames = list(frames[:n_sensors]), frames[n_sensors:]
             self.tension_true = np.array(vals[V_TENSION_TRUE : V_TENSION_TRUE + 3])
-        else:
-            reading = self.sensors.read(self.x, self.ucmd, self.wind[step_idx])
-            self.last_reading = reading
-            self.tension_true = reading["_tension_true"]
-            encoders, enc_frames = reading["_encoders"], None
-            msgs = []
-            for name in names:
-                m = codec.encode(name, inj.sensor_values(t, name, reading[name]))
-                m = inj.sensor_frame(t, name, m, codec)
-                if m is not None:
-                    msgs.append(m)
+            vals.append(0)  # the load cells' Status, the heartbeats' unused fields
+            for d in self.drives:
+                d.update(t)
+                if slow:
+                    vals += (d.error, d.state)
+            tt = self.turntable
+            tt.drive.update(t)
+            vals += tt.encoder()
+            if slow:
+                vals += (tt.drive.error, tt.drive.state)
+            vals += (int(round(t * 1e6)), self.k % (1 << 24))  # sync_frame's values
+            return list(self._plan(codec, slow)(vals))
+        reading = self.sensors.read(self.x, self.ucmd, self.wind[step_idx])
+        self.last_reading = reading
+        self.tension_true = reading["_tension_true"]
+        encoders = reading["_encoders"]
+        msgs = []
+        for name in names:
+            m = codec.encode(name, inj.sensor_values(t, name, reading[name]))
+            m = inj.sensor_frame(t, name, m, codec)
+            if m is not None:
+                msgs.append(m)
         for i, d in enumerate(self.drives):
             d.update(t)
             if d.silent:  # a drive_silent fault: the node is off the bus
                 inj.drive_frames_silenced(2 if slow else 1)
                 continue
             enc, beat = codec.drive_codecs[i]
-            msgs.append(enc_frames[i] if enc_frames is not None else codec.frame(enc, *encoders[i]))
+            msgs.append(codec.frame(enc, *encoders[i]))
             if slow:
                 msgs.append(codec.frame(beat, d.error, d.state, 0, 0))
         msgs += self.turntable_frames(codec, slow)
-        if inj is not None:
-            msgs = inj.bus_out(self.k, t, msgs, codec) + inj.rig_frames(t, codec)
+        msgs = inj.bus_out(self.k, t, msgs, codec) + inj.rig_frames(t, codec)
         msgs.append(self.sync_frame(codec))
         return msgs
 

@@ -1,0 +1,45 @@
+"""The plant's lean per-period frame path (``HilPlant.frames`` without a fault injector:
+every frame of the period from one generated call) gives the frames of the general path
+(one frame at a time through the codec, taken when a fault injector is present), in the
+same order, byte for byte: sensor frames, encoder estimates and heartbeats of the winch
+drives, the turntable's, the sync; over periods with and without the slow frames, with
+the drives' commands, states and errors varied."""
+
+from __future__ import annotations
+
+from rig_files import DATA
+
+from plant_sim.can_link import PlantCodec
+from plant_sim.fault_injection import FaultInjector
+from plant_sim.hil_plant import HilPlant
+from plant_sim.scenario import load_scenario
+from tools.rig.inproc_bus import Frame
+
+
+def _key(m):
+    return (m.arbitration_id, m.is_extended_id, m.dlc, bytes(m.data))
+
+
+def test_lean_frames_are_the_general_paths_byte_for_byte():
+    sc = load_scenario(DATA / "short.toml")
+    assert not sc.faults
+    lean, general = HilPlant(sc), HilPlant(sc)
+    general.injector = FaultInjector([], sc.seed, sc.control_rate)  # no fault: general path
+    codecs = [PlantCodec(frame_type=Frame), PlantCodec(frame_type=Frame)]
+    slow_seen = 0
+    for k in range(250):
+        if k == 40:  # a drive asked to run, one in error, the turntable asked to turn
+            for p in (lean, general):
+                p.drives[0].request_state(8, p.t)
+                p.drives[1].error = 0x40
+                p.drives[2].set_input_vel(0.5, p.t)
+                p.turntable.drive.request_state(8, p.t)
+                p.turntable.drive.set_input_vel(2.0, p.t)
+        a, b = lean.frames(codecs[0]), general.frames(codecs[1])
+        assert [_key(m) for m in a] == [_key(m) for m in b], f"period {k}"
+        assert (lean.tension_true == general.tension_true).all()
+        slow_seen += len(a) > 16
+        lean.advance()
+        general.advance()
+        assert (lean.x == general.x).all()
+    assert slow_seen == 25  # the anemometer's and heartbeats' periods among them
