@@ -227,6 +227,7 @@ class FlightController:
         self._dispatch = self._dispatch_table()
         self._input_vel = [self.codec.compiled[f"Winch{n}_Set_Input_Vel"] for n in (1, 2, 3)]
         self._input_vel_frames = self.codec.group_frames(self._input_vel)
+        self._ramp_key = self._ceiling_key = None  # _ramp_rates', _pitch_ceiling's caches
         self._tt_input_vel = self.codec.compiled[turntable_message("Set_Input_Vel")]
         self.scheduler = Scheduler(
             tasks, self.rate, exec_clock=exec_clock, record_jitter=realtime,
@@ -617,21 +618,36 @@ class FlightController:
         if self.target is None:
             self.target = tuple(self.setpoint)
         target = self._pitch_limited(self.fs.target(self.target))
-        rates = (
-            self.p["CTL_ALT_RAMP"],
-            math.radians(self.p["CTL_ATT_RAMP"]),
-            math.radians(self.p["CTL_ATT_RAMP"]),
-        )
+        rates = self._ramp_rates()
         for i in range(3):
             step = rates[i] * self.dt
             d = target[i] - self.setpoint[i]
             self.setpoint[i] += max(-step, min(step, d))
 
+    def _ramp_rates(self) -> tuple[float, float, float]:
+        """(CTL_ALT_RAMP, CTL_ATT_RAMP in rad/s twice), made again when a parameter has
+        changed (``ParamStore.version``; every call for parameters without one)."""
+        p = self.p
+        version = getattr(p, "version", None)
+        if version is None or version != self._ramp_key:
+            att = math.radians(p["CTL_ATT_RAMP"])
+            self._ramp, self._ramp_key = (p["CTL_ALT_RAMP"], att, att), version
+        return self._ramp
+
+    def _pitch_ceiling(self) -> float:
+        """:func:`pitch_ceiling` at the wind in force, made again when the wind or a
+        parameter has changed (as :meth:`_ramp_rates`)."""
+        version = getattr(self.p, "version", None)
+        key = (version, self.wind_f)
+        if version is None or key != self._ceiling_key:
+            self._ceiling, self._ceiling_key = pitch_ceiling(self.p, self.wind_f), key
+        return self._ceiling
+
     def _pitch_limited(self, target):
         """The target with its pitch below the wind's ceiling (the operator's set-point is
         kept, and followed again when the wind drops); a notice when the limit starts and
         when it lifts."""
-        ceiling = pitch_ceiling(self.p, self.wind_f)
+        ceiling = self._pitch_ceiling()
         alt, pitch, roll = target
         if pitch > ceiling:
             if not self.pitch_limited:

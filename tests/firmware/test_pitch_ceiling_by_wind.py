@@ -61,6 +61,25 @@ def test_limit_before_any_wind_reading_does_not_stop_the_loop():
     assert said == ["pitch limited to 15.0 deg at no wind reading (set-point 20.0 deg kept)"]
 
 
+def test_cached_ceiling_and_ramp_rates_follow_the_wind_and_every_parameter_change():
+    """The control task's ceiling and ramp rates, kept between ticks, are pitch_ceiling's
+    and the parameters' after each change of the wind or of a parameter (ParamStore.set)."""
+    fc = FlightController.__new__(FlightController)
+    fc.follower = ScheduleFollower(schedule=None)
+    fc.p, fc._ramp_key, fc._ceiling_key = ParamStore(), None, None
+    for name, value, wind in [
+        (None, None, None), (None, None, 12.0), (None, None, 12.0), ("ENV_PITCH_HW", 3.0, 12.0),
+        (None, None, 16.5), ("ENV_HW_FULL", 20.0, 16.5), ("CTL_ATT_RAMP", 0.7, 16.5),
+        ("CTL_ALT_RAMP", 0.3, None),
+    ]:  # fmt: skip
+        if name is not None:
+            assert fc.p.set(name, value) is None
+        fc.wind_f = wind
+        assert fc._pitch_ceiling() == pitch_ceiling(fc.p, wind)
+        att = math.radians(fc.p["CTL_ATT_RAMP"])
+        assert fc._ramp_rates() == (fc.p["CTL_ALT_RAMP"], att, att)
+
+
 def _fly(out, gains, extra=None):
     """180 s from the trim at 16.3 m/s and 9 deg (the plant's initial state), the firmware
     holding the pitch it armed at (9 deg); the mean wind drops to 10 m/s at 130 s."""
