@@ -219,7 +219,7 @@ class Estimator:
         return out
 
     def on_tension(self, t_us, line: int, tension):
-        if _finite(tension):
+        if isfinite(tension):
             self.tension[line] = tension
             self.tension_t_us[line] = t_us
         else:
@@ -449,14 +449,17 @@ class Estimator:
 
     def _propagate(self, att: np.ndarray, dt: float) -> None:
         """Advance Euler angles ``att`` in place by the measured body rates (eqs. 1-3)."""
-        # Python floats, not numpy scalars: the same operations, in the same order
-        phi, theta = float(att[0]), float(att[1])
+        # Python floats, not numpy scalars: the same operations, in the same order (each
+        # angle's increment reads only the angles before the step)
+        phi, theta, psi = att.tolist()
         p, q, r = self.rate.tolist()
         sf, cf = math.sin(phi), math.cos(phi)
         turn = q * sf + r * cf
-        att[0] += dt * (p + turn * math.tan(theta))
-        att[1] += dt * (q * cf - r * sf)
-        att[2] += dt * turn / math.cos(theta)
+        att[0], att[1], att[2] = (
+            phi + dt * (p + turn * math.tan(theta)),
+            theta + dt * (q * cf - r * sf),
+            psi + dt * turn / math.cos(theta),
+        )
 
 
 def _attitude_innovation(measured: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:

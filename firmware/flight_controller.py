@@ -499,9 +499,10 @@ class FlightController:
         self.fs.on_heartbeat(i, d.error, t_us)
 
     def _on_tension(self, t_us: int, i: int, v) -> None:
-        if math.isfinite(v[0]):
-            self.tensions[i] = v[0]
-            self.est.on_tension(t_us, i, v[0])
+        w = v[0]
+        if math.isfinite(w):
+            self.tensions[i] = w
+            self.est.on_tension(t_us, i, w)
 
     def _plausible(self, mc, values, data: bytes, t_us: int) -> bool:
         """A sensor frame is used only if every value is inside its DBC range and the frame
