@@ -42,6 +42,8 @@ DRAW_ORDER = (
     ("att", 3), ("rate", 3), ("acc", 3), ("wind", 1), ("pos", 2), ("vel", 3), ("alt", 1),
     ("vz", 1), ("tension", 3),
 )  # fmt: skip
+#: Periods of noise drawn at once (one second at 100 Hz): the same numbers, fewer calls.
+DRAW_BLOCK = 100
 _DRAW_SIGMA = np.concatenate([np.full(k, NOISE[key]) for key, k in DRAW_ORDER])
 
 
@@ -72,6 +74,7 @@ class SensorSuite:
         self._bias = np.array([self.bias["att"], self.bias["rate"], self.bias["acc"]])
         self._values = np.empty(N_VALUES)
         self._zeros = np.zeros(len(_DRAW_SIGMA))
+        self._block, self._block_next = None, DRAW_BLOCK  # _draws' periods drawn ahead
 
     def _draws(self) -> np.ndarray:
         """The period's noise, all at once, in the fixed draw order of ``DRAW_ORDER``."""
@@ -79,8 +82,15 @@ class SensorSuite:
             return self._zeros
         # normal(0, sigma) draws loc + sigma z, z standard normal, element by element in
         # order: the same numbers (0 + sigma z is sigma z), without the broadcasting of
-        # array-valued loc and scale (a tenth of the time).
-        return self.rng.standard_normal(len(_DRAW_SIGMA)) * _DRAW_SIGMA
+        # array-valued loc and scale (a tenth of the time). The generator fills a block of
+        # DRAW_BLOCK periods in the same order as that many draws of a period each (nothing
+        # else draws from it after the biases), so a period takes the next row.
+        i = self._block_next
+        if i == DRAW_BLOCK:
+            self._block = self.rng.standard_normal((DRAW_BLOCK, len(_DRAW_SIGMA))) * _DRAW_SIGMA
+            i = 0
+        self._block_next = i + 1
+        return self._block[i]
 
     def values(self, x: np.ndarray, ucmd: np.ndarray, wind: np.ndarray) -> np.ndarray:
         """The period's readings as one array (layout :data:`VALUES`): one compiled call
