@@ -269,9 +269,10 @@ class Estimator:
         when no line is corrected this period."""
         consts = self._tick_constants(dt)
         tc = consts[9]
-        if self._geometry is None or tc <= 0.0 or self.h is None or self.pos_f is None:
+        h, pos_f = self.alt_filter.value, self.pos_filter.value  # self.h, self.pos_f
+        if self._geometry is None or tc <= 0.0 or h is None or pos_f is None:
             return None
-        if self.att_fallback or self.alt_fallback or self.gnss_fallback:
+        if self.att_fallback or self._alt_fallback or self.gnss_fallback:
             return None
         stale = consts[0]
         if max(self._ages(t_us, "imu_att", "alt", "gnss_pos")) > stale:
@@ -281,8 +282,8 @@ class Estimator:
             c, s = math.cos(self.base_turn), math.sin(self.base_turn)
             winch = winch @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
         # into arrays kept for the purpose (the kernel reads them at once; none is kept)
-        pos, fresh, pos_f = self._length_pos, self._length_fresh, self.pos_f
-        pos[0], pos[1], pos[2] = pos_f[0], pos_f[1], -self.h
+        pos, fresh = self._length_pos, self._length_fresh
+        pos[0], pos[1], pos[2] = pos_f[0], pos_f[1], -h
         s0, s1, s2 = self.tension_t_us
         fresh[0] = s0 is not None and (t_us - s0) * 1e-6 <= stale
         fresh[1] = s1 is not None and (t_us - s1) * 1e-6 <= stale
@@ -430,10 +431,11 @@ class Estimator:
             lengths = (0.0, self._no_winch, self._no_pos, self._no_lines)
         if geometry is None:
             geometry = (self._no_winch, self._no_winch, 0.0)
-        have_pos = self.h is not None and self.pos_f is not None
+        h, pos_f = self.alt_filter.value, self.pos_filter.value  # self.h, self.pos_f
+        have_pos = h is not None and pos_f is not None
         body_and_lengths(
             self.att, v_ned, self.rate, a, not self.filtered_once, self.v_body_f, self.rate_f,
-            self.x, self.h if have_pos else 0.0, self.pos_f if have_pos else self._no_pos,
+            self.x, h if have_pos else 0.0, pos_f if have_pos else self._no_pos,
             have_pos, self.enc_pos, self.enc_vel, lu0, metres_per_rev, self.len_correction,
             self.len_correction_ref, slip_gain, correct,
             geometry[0], geometry[2], self.tension, len_db, tens_min, *lengths,
