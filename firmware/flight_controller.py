@@ -809,14 +809,12 @@ class FlightController:
         """What the failsafes' drive-tracking monitor reads each control tick."""
         est, mpr = self.est, self.metres_per_rev
         v0, v1, v2 = est.enc_vel.tolist()  # Python floats: the same products
-        return DriveTrackInputs(
-            now_us=now_us,
-            armed=self.armed,
-            drive_state=tuple([d.state for d in self.drives]),
-            encoder_age_s=tuple(est._ages(now_us, "enc1", "enc2", "enc3")),
-            line_speed=(v0 * mpr, v1 * mpr, v2 * mpr),
-            line_speed_sent=tuple(self.line_speed_sent.tolist()),
-        )
+        d0, d1, d2 = self.drives
+        return DriveTrackInputs(  # positional: now_us, armed, drive_state, encoder_age_s,
+            now_us, self.armed, (d0.state, d1.state, d2.state),  # line_speed, line_speed_sent
+            tuple(est._ages(now_us, "enc1", "enc2", "enc3")), (v0 * mpr, v1 * mpr, v2 * mpr),
+            tuple(self.line_speed_sent.tolist()),
+        )  # fmt: skip
 
     def _apply_failsafe(self, actions: FailsafeActions) -> None:
         """Apply what a failsafe step decided (events, target, estimator fallbacks, the
