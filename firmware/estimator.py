@@ -128,6 +128,7 @@ class Estimator:
         # stand-ins for body_and_lengths' arguments that a period does not use
         self._no_winch, self._no_pos = np.zeros((3, 3)), np.zeros(3)
         self._no_lines = np.zeros(3, dtype=bool)
+        self._length_pos, self._length_fresh = np.zeros(3), np.zeros(3, dtype=bool)
         # The compiled kernel is loaded (or compiled) now, not in the first control period.
         z3, z33 = np.zeros(3), np.zeros((3, 3))
         body_and_lengths(z3, z3, z3, 1.0, True, z3.copy(), z3.copy(), np.zeros(18), 0.0, z3,
@@ -218,7 +219,7 @@ class Estimator:
         return out
 
     def on_tension(self, t_us, line: int, tension):
-        if _finite(tension):
+        if isfinite(tension):
             self.tension[line] = tension
             self.tension_t_us[line] = t_us
         else:
@@ -268,9 +269,10 @@ class Estimator:
         when no line is corrected this period."""
         consts = self._tick_constants(dt)
         tc = consts[9]
-        if self._geometry is None or tc <= 0.0 or self.h is None or self.pos_f is None:
+        h, pos_f = self.alt_filter.value, self.pos_filter.value  # self.h, self.pos_f
+        if self._geometry is None or tc <= 0.0 or h is None or pos_f is None:
             return None
-        if self.att_fallback or self.alt_fallback or self.gnss_fallback:
+        if self.att_fallback or self._alt_fallback or self.gnss_fallback:
             return None
         stale = consts[0]
         if max(self._ages(t_us, "imu_att", "alt", "gnss_pos")) > stale:
@@ -279,11 +281,13 @@ class Estimator:
         if self.base_turn != 0.0:  # the winches turn with the base
             c, s = math.cos(self.base_turn), math.sin(self.base_turn)
             winch = winch @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-        pos_f = self.pos_f
-        pos = np.array((pos_f[0], pos_f[1], -self.h))
-        fresh = np.array(
-            [seen is not None and (t_us - seen) * 1e-6 <= stale for seen in self.tension_t_us]
-        )
+        # into arrays kept for the purpose (the kernel reads them at once; none is kept)
+        pos, fresh = self._length_pos, self._length_fresh
+        pos[0], pos[1], pos[2] = pos_f[0], pos_f[1], -h
+        s0, s1, s2 = self.tension_t_us
+        fresh[0] = s0 is not None and (t_us - s0) * 1e-6 <= stale
+        fresh[1] = s1 is not None and (t_us - s1) * 1e-6 <= stale
+        fresh[2] = s2 is not None and (t_us - s2) * 1e-6 <= stale
         return min(1.0, dt / tc), winch, pos, fresh
 
     # ----------------------------------------------------------------- fallbacks
@@ -427,10 +431,11 @@ class Estimator:
             lengths = (0.0, self._no_winch, self._no_pos, self._no_lines)
         if geometry is None:
             geometry = (self._no_winch, self._no_winch, 0.0)
-        have_pos = self.h is not None and self.pos_f is not None
+        h, pos_f = self.alt_filter.value, self.pos_filter.value  # self.h, self.pos_f
+        have_pos = h is not None and pos_f is not None
         body_and_lengths(
             self.att, v_ned, self.rate, a, not self.filtered_once, self.v_body_f, self.rate_f,
-            self.x, self.h if have_pos else 0.0, self.pos_f if have_pos else self._no_pos,
+            self.x, h if have_pos else 0.0, pos_f if have_pos else self._no_pos,
             have_pos, self.enc_pos, self.enc_vel, lu0, metres_per_rev, self.len_correction,
             self.len_correction_ref, slip_gain, correct,
             geometry[0], geometry[2], self.tension, len_db, tens_min, *lengths,
@@ -446,14 +451,17 @@ class Estimator:
 
     def _propagate(self, att: np.ndarray, dt: float) -> None:
         """Advance Euler angles ``att`` in place by the measured body rates (eqs. 1-3)."""
-        # Python floats, not numpy scalars: the same operations, in the same order
-        phi, theta = float(att[0]), float(att[1])
+        # Python floats, not numpy scalars: the same operations, in the same order (each
+        # angle's increment reads only the angles before the step)
+        phi, theta, psi = att.tolist()
         p, q, r = self.rate.tolist()
         sf, cf = math.sin(phi), math.cos(phi)
         turn = q * sf + r * cf
-        att[0] += dt * (p + turn * math.tan(theta))
-        att[1] += dt * (q * cf - r * sf)
-        att[2] += dt * turn / math.cos(theta)
+        att[0], att[1], att[2] = (
+            phi + dt * (p + turn * math.tan(theta)),
+            theta + dt * (q * cf - r * sf),
+            psi + dt * turn / math.cos(theta),
+        )
 
 
 def _attitude_innovation(measured: np.ndarray, ref: np.ndarray) -> tuple[float, np.ndarray]:

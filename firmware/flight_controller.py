@@ -228,6 +228,8 @@ class FlightController:
         self._last_bytes: dict[str, tuple[bytes, int]] = {}  # freeze check
         self._dispatch = self._dispatch_table()
         self._input_vel = [self.codec.compiled[f"Winch{n}_Set_Input_Vel"] for n in (1, 2, 3)]
+        self._input_vel_frames = self.codec.group_frames(self._input_vel)
+        self._ramp_key = self._ceiling_key = None  # _ramp_rates', _pitch_ceiling's caches
         self._tt_input_vel = self.codec.compiled[turntable_message("Set_Input_Vel")]
         self.scheduler = Scheduler(
             tasks, self.rate, exec_clock=exec_clock, record_jitter=realtime,
@@ -463,6 +465,22 @@ class FlightController:
                 return
         entry[0](msg)
 
+    def on_frames(self, frames) -> None:
+        """:meth:`on_frame` of each of ``frames`` in order (a period's, drained at once):
+        the same checks and paths, with the per-frame lookups made once for the lot."""
+        counters, get = self.counters, self._dispatch.get
+        for msg in frames:
+            counters.frames += 1
+            entry = get((msg.arbitration_id, bool(msg.is_extended_id)))
+            if (
+                entry is None or msg.is_error_frame or msg.is_remote_frame or msg.is_fd
+                or len(msg.data) != entry[1] or msg.dlc != entry[1]
+            ):  # fmt: skip
+                counters.frames -= 1  # on_frame counts it again
+                self.on_frame(msg)
+                continue
+            entry[0](msg)
+
     def _on_anemometer(self, t_us: int, v) -> None:
         w = v[0]
         if math.isfinite(w):
@@ -485,9 +503,10 @@ class FlightController:
         self.fs.on_heartbeat(i, d.error, t_us)
 
     def _on_tension(self, t_us: int, i: int, v) -> None:
-        if math.isfinite(v[0]):
-            self.tensions[i] = v[0]
-            self.est.on_tension(t_us, i, v[0])
+        w = v[0]
+        if math.isfinite(w):
+            self.tensions[i] = w
+            self.est.on_tension(t_us, i, w)
 
     def _plausible(self, mc, values, data: bytes, t_us: int) -> bool:
         """A sensor frame is used only if every value is inside its DBC range and the frame
@@ -607,11 +626,7 @@ class FlightController:
         if self.target is None:
             self.target = tuple(self.setpoint)
         target = self._pitch_limited(self.fs.target(self.target))
-        rates = (
-            self.p["CTL_ALT_RAMP"],
-            math.radians(self.p["CTL_ATT_RAMP"]),
-            math.radians(self.p["CTL_ATT_RAMP"]),
-        )
+        rates = self._ramp_rates()
         for i in range(3):
             step = rates[i] * self.dt
             d = target[i] - self.setpoint[i]
@@ -641,11 +656,30 @@ class FlightController:
         self.alt_leash_held = False
         return move
 
+    def _ramp_rates(self) -> tuple[float, float, float]:
+        """(CTL_ALT_RAMP, CTL_ATT_RAMP in rad/s twice), made again when a parameter has
+        changed (``ParamStore.version``; every call for parameters without one)."""
+        p = self.p
+        version = getattr(p, "version", None)
+        if version is None or version != self._ramp_key:
+            att = math.radians(p["CTL_ATT_RAMP"])
+            self._ramp, self._ramp_key = (p["CTL_ALT_RAMP"], att, att), version
+        return self._ramp
+
+    def _pitch_ceiling(self) -> float:
+        """:func:`pitch_ceiling` at the wind in force, made again when the wind or a
+        parameter has changed (as :meth:`_ramp_rates`)."""
+        version = getattr(self.p, "version", None)
+        key = (version, self.wind_f)
+        if version is None or key != self._ceiling_key:
+            self._ceiling, self._ceiling_key = pitch_ceiling(self.p, self.wind_f), key
+        return self._ceiling
+
     def _pitch_limited(self, target):
         """The target with its pitch below the wind's ceiling (the operator's set-point is
         kept, and followed again when the wind drops); a notice when the limit starts and
         when it lifts."""
-        ceiling = pitch_ceiling(self.p, self.wind_f)
+        ceiling = self._pitch_ceiling()
         alt, pitch, roll = target
         if pitch > ceiling:
             if not self.pitch_limited:
@@ -666,12 +700,13 @@ class FlightController:
 
     def _send_commands(self):
         live = self.armed and self.mode != STANDBY
-        frames = []
-        for i in range(3):
-            v = self.commands[i] if live and i not in self.fs.idle_winches else 0.0
-            self.line_speed_sent[i] = v
-            rps = v / self.metres_per_rev
-            frames.append(self.codec.frame(self._input_vel[i], rps, 0.0))
+        idle, mpr = self.fs.idle_winches, self.metres_per_rev
+        # Python floats of the float64 commands: the same quotients as numpy's scalars
+        sent = [v if live and i not in idle else 0.0 for i, v in enumerate(self.commands.tolist())]
+        self.line_speed_sent[:] = sent
+        v0, v1, v2 = sent
+        # the three Set_Input_Vel frames (Input_Vel, Input_Torque_FF) in one generated call
+        frames = self._input_vel_frames([v0 / mpr, 0.0, v1 / mpr, 0.0, v2 / mpr, 0.0])
         send_all = getattr(self.bus, "send_all", None)  # a bus that sends several at once
         if send_all is not None:
             send_all(frames)
@@ -805,14 +840,12 @@ class FlightController:
         """What the failsafes' drive-tracking monitor reads each control tick."""
         est, mpr = self.est, self.metres_per_rev
         v0, v1, v2 = est.enc_vel.tolist()  # Python floats: the same products
-        return DriveTrackInputs(
-            now_us=now_us,
-            armed=self.armed,
-            drive_state=tuple([d.state for d in self.drives]),
-            encoder_age_s=tuple(est._ages(now_us, "enc1", "enc2", "enc3")),
-            line_speed=(v0 * mpr, v1 * mpr, v2 * mpr),
-            line_speed_sent=tuple(self.line_speed_sent.tolist()),
-        )
+        d0, d1, d2 = self.drives
+        return DriveTrackInputs(  # positional: now_us, armed, drive_state, encoder_age_s,
+            now_us, self.armed, (d0.state, d1.state, d2.state),  # line_speed, line_speed_sent
+            tuple(est._ages(now_us, "enc1", "enc2", "enc3")), (v0 * mpr, v1 * mpr, v2 * mpr),
+            tuple(self.line_speed_sent.tolist()),
+        )  # fmt: skip
 
     def _apply_failsafe(self, actions: FailsafeActions) -> None:
         """Apply what a failsafe step decided (events, target, estimator fallbacks, the
