@@ -51,9 +51,11 @@ def ramp_map(a, b, c, nx) -> tuple[np.ndarray, np.ndarray]:
 
 
 #: The outputs whose set-points are fed forward. Pitch is followed through the schedule's
-#: pitch layers (x0 moves with the ramped pitch set-point); its ramp fed forward as well
-#: kicked the shroud 1.4 deg past a 2 deg step at 15 m/s (flown, lta hil's rehearsal), the
-#: line offsets of a pitching shroud being large for the 0.5 deg/s ramp's short seconds.
+#: pitch layers (x0 moves with the ramped pitch set-point); feeding its ramp forward as
+#: well changed little where flown (lta sim, the hil rehearsals: 8 m/s pitch overshoot
+#: 4.9 % instead of 5.2 %, altitude settling 29.5 s instead of 28.6; 15 m/s, a 2 deg step,
+#: 72 % instead of 76 %) for gains of up to 135 m/s of line speed per rad/s, so it is left
+#: out.
 FED_FORWARD = ("altitude",)
 
 
