@@ -629,8 +629,8 @@ def run(args) -> int:
         params["CTL_WIND_FF"] = float(d.extra["wind_ff"])
     if str(d.extra.get("design", "")).startswith("lqi-split"):
         # Its Kp already holds the step's reference (Kx Nx + Nu); the ramp's rate is fed
-        # forward on top (CTL_REF_FF, firmware.controller): the rehearsals' climbs settle
-        # 4-8 s sooner with it (tools/experiments/results/hil/).
+        # forward on top (CTL_REF_FF, firmware.controller): the rehearsals' 10 m climbs
+        # settle in 28-29 s instead of 50-51 s (tools/experiments/results/hil/).
         params["CTL_REF_FF"] = 1.0
     write_parm(
         out / "gains.parm",
