@@ -8,8 +8,10 @@ OUT ?= out/demo
 SOAK_OUT ?= out/soak
 SOAK_SEEDS ?= 1 2 3
 SOAK_HOURS ?= 6
-# extra lockstep soak options, e.g. SOAK_ARGS="--scale 1 --params tools/experiments/results/turbulence/tg_on.parm"
-SOAK_ARGS ?=
+# The lockstep soaks' options: issue 15's, Dryden scale 1 with the split LQ servo and the
+# tension governor (SOAK_ARGS= for the default design at the fault table's scale 0.5).
+SOAK_ARGS ?= --scale 1 --params tools/design/results/compare/gains/lqi-split.parm \
+	--params tools/experiments/results/turbulence/tg_on.parm
 
 .PHONY: demo test soak lint bench clean clean-jit install
 
