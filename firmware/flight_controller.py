@@ -645,6 +645,7 @@ class FlightController:
         soak, seed 2). A notice when the ramp starts waiting."""
         leash = self.p["CTL_ALT_LEASH"]
         if move == 0.0 or leash <= 0.0:
+            self.alt_leash_held = False  # the ramp is done (or the leash off)
             return move
         lag = self.setpoint[0] - float(-self.x_est[ZD])
         if lag * move > 0.0 and abs(lag) > leash:
@@ -653,7 +654,10 @@ class FlightController:
                 self.event(f"altitude ramp waits: the vehicle {abs(lag):.1f} m behind its "
                            f"set-point (CTL_ALT_LEASH {leash:g} m)", "notice")  # fmt: skip
             return 0.0
-        self.alt_leash_held = False
+        if abs(lag) < 0.5 * leash:
+            # One notice a wait: in turbulence the lag hovers about the leash (the 6 h
+            # soaks, seeds 2 and 3, sent 9,000-40,000 of them without this hysteresis).
+            self.alt_leash_held = False
         return move
 
     def _ramp_rates(self) -> tuple[float, float, float]:

@@ -70,6 +70,11 @@ def test_altitude_ramp_waits_for_a_vehicle_beyond_the_leash(fc):
     assert fc.setpoint_rate[0] == 0.0
     notices = [e for e in fc.counters.events if "altitude ramp waits" in e[2]]
     assert len(notices) == 1
+    # The lag hovering about the leash (turbulence): one notice, not one a crossing.
+    for k in range(200):
+        fc.x_est[ZD] = -(fc.setpoint[0] - leash + (0.1 if k % 2 else -0.1))
+        fc._ramp_setpoint()
+    assert len([e for e in fc.counters.events if "altitude ramp waits" in e[2]]) == 1
     fc.x_est[ZD] = -(fc.setpoint[0] - 1.0)  # the vehicle catches up: the ramp moves on
     before = fc.setpoint[0]
     _ramp(fc, 1.0)
