@@ -884,7 +884,7 @@ class FlightController:
         p = self.p
         alt, pitch, roll = (float(v) for v in outputs)
         alt = min(max(alt, p["ENV_ALT_MIN"]), p["ENV_ALT_MAX"])
-        pitch = min(max(pitch, math.radians(p["ENV_PITCH_MIN"])), pitch_ceiling(p, self.wind_f))
+        pitch = min(max(pitch, math.radians(p["ENV_PITCH_MIN"])), self._pitch_ceiling())
         roll_ok = p["CTL_ENABLE_ROLL"] and self.roll_controlled()
         roll_max = math.radians(p["ENV_ROLL_MAX"]) if roll_ok else 0.0
         return [alt, pitch, min(max(roll, -roll_max), roll_max)]
