@@ -35,29 +35,32 @@ DEPARTED_ALT_M = 50.0  # m from the set-point: lost (lta compare-designs uses th
 DEPARTED_ROLL_DEG = 45.0  # deg: lost
 
 
-def turbulence_scenario(wind: float, scale: float, minutes: float, seed: int) -> dict:
+def turbulence_scenario(wind: float, scale: float, minutes: float, seed: int,
+                        pitch: float = SETPOINT[1]) -> dict:  # fmt: skip
+    """One flight's scenario: from the trim at 150 m and ``pitch`` (deg), held there."""
     return {
         "run": {"duration": minutes * 60.0, "seed": int(seed), "control_rate": 100.0},
-        "initial": {"altitude": SETPOINT[0], "pitch": SETPOINT[1], "roll": 0.0},
+        "initial": {"altitude": SETPOINT[0], "pitch": float(pitch), "roll": 0.0},
         "wind": {"mean_speed": wind, "reference_height": 150.0, "turbulence_scale": scale},
         "sensors": {"noise": True},
     }
 
 
-def tension_metrics(truth: dict, settle_s: float = 30.0) -> dict:
-    """Slack fraction, tension percentiles and output errors after the first settle_s."""
+def tension_metrics(truth: dict, settle_s: float = 30.0, pitch: float = SETPOINT[1]) -> dict:
+    """Slack fraction, tension percentiles and output errors (pitch against ``pitch``, deg)
+    after the first settle_s."""
     keep = truth["t_s"] >= settle_s
     tens = np.array([truth[k][keep] for k in truth if k.startswith("tension_")])
     t_min = tens.min(axis=0)
     alt = -truth["z"][keep]
-    pitch = np.degrees(truth["theta"][keep])
+    theta = np.degrees(truth["theta"][keep])
     return {
         "slack_pct": 100.0 * float(np.mean(t_min < SLACK_TENSION_N)),
         "min_tension_p1_N": float(np.percentile(t_min, 1.0)),
         "min_tension_N": float(t_min.min()),
         "max_tension_N": float(tens.max()),
         "alt_rms_m": float(np.sqrt(np.mean((alt - SETPOINT[0]) ** 2))),
-        "pitch_rms_deg": float(np.sqrt(np.mean((pitch - SETPOINT[1]) ** 2))),
+        "pitch_rms_deg": float(np.sqrt(np.mean((theta - pitch) ** 2))),
     }
 
 
@@ -91,23 +94,24 @@ def run_dir_of(out_dir: Path, wind: float, seed: int, seeds) -> Path:
 
 
 def fly_one(wind: float, seed: int, scale: float, minutes: float, run_dir: Path,
-            gains: str | None, layers=()) -> dict:  # fmt: skip
-    """One flight: the scenario, the parameter layers (``gains`` and the scenario's
-    rig calibration, then ``layers`` over them in order), the firmware in the loop; the
-    row of figures (:func:`tension_metrics`, :func:`flight_metrics`, the failsafes)."""
+            gains: str | None, layers=(), pitch: float = SETPOINT[1]) -> dict:  # fmt: skip
+    """One flight at the pitch set-point ``pitch`` (deg): the scenario, the parameter
+    layers (``gains`` and the scenario's rig calibration, then ``layers`` over them in
+    order), the firmware in the loop; the row of figures (:func:`tension_metrics`,
+    :func:`flight_metrics`, the failsafes)."""
     from firmware.parameters import read_layers, read_parm
     from tools.rig.hil import prepare_params
 
     run_dir.mkdir(parents=True, exist_ok=True)
     path = run_dir / "scenario.toml"
-    write_scenario(path, turbulence_scenario(wind, scale, minutes, seed))
+    write_scenario(path, turbulence_scenario(wind, scale, minutes, seed, pitch))
     sc = load_scenario(path)
     g, rig = prepare_params(sc, run_dir, gains)
     values = {**read_parm(g), **read_parm(rig), **read_layers(list(layers), require=False)}
     res = run_in_process(sc, values, run_dir, log_rate=20.0)
     hist = res["firmware"]["failsafes"]["history"]
     truth = read_truth(run_dir / "truth.csv")
-    row = {"wind_mps": wind, "seed": int(seed), **tension_metrics(truth)}
+    row = {"wind_mps": wind, "seed": int(seed), **tension_metrics(truth, pitch=pitch)}
     row.update(flight_metrics(truth, values.get("WNCH_SPD_MAX", 1.0)))
     row["tension_failsafes"] = sum(len(h) for n, h in hist.items() if n.startswith("tether "))
     row["other_failsafes"] = sorted(n for n in hist if not n.startswith("tether "))
@@ -123,8 +127,9 @@ def _fly_job(job: tuple) -> dict:
 
 def run_sweep(winds, scale: float, minutes: float, seed: int, out_dir: Path,
               gains: str | None = None, progress=None, *, seeds=None, layers=(),
-              workers: int = 1) -> list[dict]:  # fmt: skip
-    """Fly every (wind, seed); rows in (seed, wind) order.
+              workers: int = 1, pitch: float = SETPOINT[1]) -> list[dict]:  # fmt: skip
+    """Fly every (wind, seed) at the pitch set-point ``pitch`` (deg); rows in (seed, wind)
+    order.
 
     ``seeds`` (default ``[seed]``) are flown on the same parameters: ``gains`` (designed
     once, into ``out_dir/gains.parm``, when None and no layer holds a schedule) under the
@@ -148,8 +153,8 @@ def run_sweep(winds, scale: float, minutes: float, seed: int, out_dir: Path,
         gains = str(out_dir / "gains.parm")
         write_parm(Path(gains), schedule_params(build_schedule(load_vehicle(sc.vehicle_file))),
                    "gain schedule made by lta turbulence")  # fmt: skip
-    jobs = [(float(w), s, scale, minutes, run_dir_of(out_dir, w, s, seeds), gains, layers)
-            for s in seeds for w in winds]  # fmt: skip
+    jobs = [(float(w), s, scale, minutes, run_dir_of(out_dir, w, s, seeds), gains, layers,
+             float(pitch)) for s in seeds for w in winds]  # fmt: skip
     rows: list[dict | None] = [None] * len(jobs)
     if workers <= 1 or len(jobs) == 1:
         for i, job in enumerate(jobs):
@@ -273,6 +278,28 @@ def _parse_list(text: str, kind, what: str):
         raise UsageError(f"{what} {text!r}: expected a comma-separated list") from None
 
 
+def pitch_above_ceiling(pitch: float, winds, layers=()) -> str | None:
+    """Why a pitch set-point (deg) cannot be flown at every wind of a sweep, or None: it
+    must lie within [ENV_PITCH_MIN, the firmware's pitch ceiling at the wind]
+    (:func:`firmware.flight_controller.pitch_ceiling`, under the parameter ``layers``):
+    above it the firmware would ramp the set-point down, and the flight would not be the
+    one asked for."""
+    from firmware.flight_controller import pitch_ceiling
+    from firmware.parameters import BY_NAME, read_layers
+
+    p = {n: d.default for n, d in BY_NAME.items()}
+    p.update(read_layers(list(layers), require=False))
+    if not math.isfinite(pitch) or pitch < p["ENV_PITCH_MIN"]:
+        return f"expected a pitch in degrees of at least ENV_PITCH_MIN ({p['ENV_PITCH_MIN']:g})"
+    for w in winds:
+        top = math.degrees(pitch_ceiling(p, float(w)))
+        if pitch > top + 1e-9:
+            return (f"above the firmware's pitch ceiling at {w:g} m/s ({top:.2f} deg: "
+                    "ENV_PITCH_MAX, ENV_PITCH_HW, ENV_HW_FROM, ENV_HW_FULL); fly lower or "
+                    "raise the ceiling with a --params layer")  # fmt: skip
+    return None
+
+
 def _handler(args) -> int:
     from firmware.parameters import read_layers
 
@@ -304,6 +331,10 @@ def _handler(args) -> int:
             print(f"lta turbulence: --winds {args.winds!r}: expected comma-separated wind "
                   "speeds in (0, 40] m/s", file=sys.stderr)  # fmt: skip
             return 2
+    above = pitch_above_ceiling(args.pitch, winds, layers)
+    if above:
+        print(f"lta turbulence: --pitch {args.pitch:g}: {above}", file=sys.stderr)
+        return 2
     seeds = [args.seed] if args.seeds is None else _parse_list(args.seeds, int, "--seeds")
     if not seeds:
         raise UsageError("--seeds: no seed given")
@@ -314,9 +345,11 @@ def _handler(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "command.txt").write_text(command + "\n")
     rows = run_sweep(winds, args.scale, args.minutes, seeds[0], out, args.gains, progress,
-                     seeds=seeds, layers=layers, workers=args.workers)  # fmt: skip
+                     seeds=seeds, layers=layers, workers=args.workers, pitch=args.pitch)  # fmt: skip
     seed_text = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {','.join(map(str, seeds))}"
     title = f"turbulence scale {args.scale:g}, {args.minutes:g} min per wind, {seed_text}"
+    if args.pitch != SETPOINT[1]:
+        title += f", pitch {args.pitch:g} deg"
     if layers:
         title += f", --params {' '.join(Path(p).name for p in layers)}"
     write_report(rows, out, title, command)
@@ -492,6 +525,9 @@ def add_parser(subparsers):
     p.add_argument("--scale", type=float, default=1.0, help="Dryden turbulence scale")
     p.add_argument("--minutes", type=float, default=10.0, help="simulated minutes per wind")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--pitch", type=float, default=SETPOINT[1],
+                   help=f"pitch set-point, deg (default {SETPOINT[1]:g}; within the firmware's "
+                   "pitch ceiling at every wind)")  # fmt: skip
     p.add_argument("--seeds", default=None, help="comma-separated seeds (over --seed)")
     p.add_argument("--gains", default=None, help="gain schedule .parm (default: designed)")
     p.add_argument("--params", action="append", default=None,
