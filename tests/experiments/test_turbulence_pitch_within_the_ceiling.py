@@ -9,8 +9,11 @@ import numpy as np
 
 from tools.cli import main
 from tools.experiments.turbulence import (
-    SETPOINT, pitch_above_ceiling, tension_metrics, turbulence_scenario,
-)  # fmt: skip
+    SETPOINT,
+    pitch_above_ceiling,
+    tension_metrics,
+    turbulence_scenario,
+)
 
 
 def test_ceiling_by_hand_from_the_defaults(tmp_path):

@@ -345,7 +345,8 @@ def _handler(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "command.txt").write_text(command + "\n")
     rows = run_sweep(winds, args.scale, args.minutes, seeds[0], out, args.gains, progress,
-                     seeds=seeds, layers=layers, workers=args.workers, pitch=args.pitch)  # fmt: skip
+                     seeds=seeds, layers=layers, workers=args.workers,
+                     pitch=args.pitch)  # fmt: skip
     seed_text = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {','.join(map(str, seeds))}"
     title = f"turbulence scale {args.scale:g}, {args.minutes:g} min per wind, {seed_text}"
     if args.pitch != SETPOINT[1]:
