@@ -74,3 +74,19 @@ def test_the_flight_starts_and_is_measured_at_the_pitch_asked(tmp_path):
     assert row["pitch_rms_deg"] < 1.0
     text = (out / "wind_8" / "scenario.toml").read_text()
     assert "pitch = 7.0" in text
+
+
+def test_the_vehicle_is_the_one_named(tmp_path, capsys):
+    from plant_sim.scenario import load_scenario, write_scenario
+    from plant_sim.vehicle import load_vehicle
+
+    sc = turbulence_scenario(8.0, 1.0, 1.0, 1, vehicle="plant_sim/vehicles/bat_paper.toml")
+    write_scenario(tmp_path / "s.toml", sc)
+    assert load_vehicle(load_scenario(tmp_path / "s.toml").vehicle_file).name == "bat_paper"
+    write_scenario(tmp_path / "d.toml", turbulence_scenario(8.0, 1.0, 1.0, 1))
+    assert load_scenario(tmp_path / "d.toml").vehicle_file is None  # the default vehicle
+    out = tmp_path / "x"
+    rc = main(["turbulence", "--out", str(out), "--winds", "8",
+               "--vehicle", str(tmp_path / "none.toml")])  # fmt: skip
+    assert rc == 2 and "none.toml" in capsys.readouterr().err
+    assert not out.exists()

@@ -36,10 +36,13 @@ DEPARTED_ROLL_DEG = 45.0  # deg: lost
 
 
 def turbulence_scenario(wind: float, scale: float, minutes: float, seed: int,
-                        pitch: float = SETPOINT[1]) -> dict:  # fmt: skip
-    """One flight's scenario: from the trim at 150 m and ``pitch`` (deg), held there."""
+                        pitch: float = SETPOINT[1],
+                        vehicle: str | None = None) -> dict:  # fmt: skip
+    """One flight's scenario: from the trim at 150 m and ``pitch`` (deg), held there, of
+    ``vehicle`` (a vehicle file, made absolute; None: the default vehicle)."""
     return {
         "run": {"duration": minutes * 60.0, "seed": int(seed), "control_rate": 100.0},
+        "vehicle": {"file": str(Path(vehicle).resolve()) if vehicle else ""},
         "initial": {"altitude": SETPOINT[0], "pitch": float(pitch), "roll": 0.0},
         "wind": {"mean_speed": wind, "reference_height": 150.0, "turbulence_scale": scale},
         "sensors": {"noise": True},
@@ -94,8 +97,10 @@ def run_dir_of(out_dir: Path, wind: float, seed: int, seeds) -> Path:
 
 
 def fly_one(wind: float, seed: int, scale: float, minutes: float, run_dir: Path,
-            gains: str | None, layers=(), pitch: float = SETPOINT[1]) -> dict:  # fmt: skip
-    """One flight at the pitch set-point ``pitch`` (deg): the scenario, the parameter
+            gains: str | None, layers=(), pitch: float = SETPOINT[1],
+            vehicle: str | None = None) -> dict:  # fmt: skip
+    """One flight of ``vehicle`` (default: the default vehicle) at the pitch set-point
+    ``pitch`` (deg): the scenario, the parameter
     layers (``gains`` and the scenario's rig calibration, then ``layers`` over them in
     order), the firmware in the loop; the row of figures (:func:`tension_metrics`,
     :func:`flight_metrics`, the failsafes)."""
@@ -104,7 +109,7 @@ def fly_one(wind: float, seed: int, scale: float, minutes: float, run_dir: Path,
 
     run_dir.mkdir(parents=True, exist_ok=True)
     path = run_dir / "scenario.toml"
-    write_scenario(path, turbulence_scenario(wind, scale, minutes, seed, pitch))
+    write_scenario(path, turbulence_scenario(wind, scale, minutes, seed, pitch, vehicle))
     sc = load_scenario(path)
     g, rig = prepare_params(sc, run_dir, gains)
     values = {**read_parm(g), **read_parm(rig), **read_layers(list(layers), require=False)}
@@ -127,9 +132,10 @@ def _fly_job(job: tuple) -> dict:
 
 def run_sweep(winds, scale: float, minutes: float, seed: int, out_dir: Path,
               gains: str | None = None, progress=None, *, seeds=None, layers=(),
-              workers: int = 1, pitch: float = SETPOINT[1]) -> list[dict]:  # fmt: skip
-    """Fly every (wind, seed) at the pitch set-point ``pitch`` (deg); rows in (seed, wind)
-    order.
+              workers: int = 1, pitch: float = SETPOINT[1],
+              vehicle: str | None = None) -> list[dict]:  # fmt: skip
+    """Fly every (wind, seed) of ``vehicle`` (a vehicle file; None: the default) at the
+    pitch set-point ``pitch`` (deg); rows in (seed, wind) order.
 
     ``seeds`` (default ``[seed]``) are flown on the same parameters: ``gains`` (designed
     once, into ``out_dir/gains.parm``, when None and no layer holds a schedule) under the
@@ -149,12 +155,12 @@ def run_sweep(winds, scale: float, minutes: float, seed: int, out_dir: Path,
         # Design once, fly every wind and seed with it.
         print("  designing the gain schedule (trim + LQR + PI at each wind speed) ...",
               file=sys.stderr, flush=True)  # fmt: skip
-        sc = load_scenario(_scenario_file(out_dir, winds[0], scale, minutes, seeds[0]))
+        sc = load_scenario(_scenario_file(out_dir, winds[0], scale, minutes, seeds[0], vehicle))
         gains = str(out_dir / "gains.parm")
         write_parm(Path(gains), schedule_params(build_schedule(load_vehicle(sc.vehicle_file))),
                    "gain schedule made by lta turbulence")  # fmt: skip
     jobs = [(float(w), s, scale, minutes, run_dir_of(out_dir, w, s, seeds), gains, layers,
-             float(pitch)) for s in seeds for w in winds]  # fmt: skip
+             float(pitch), vehicle) for s in seeds for w in winds]  # fmt: skip
     rows: list[dict | None] = [None] * len(jobs)
     if workers <= 1 or len(jobs) == 1:
         for i, job in enumerate(jobs):
@@ -176,9 +182,9 @@ def run_sweep(winds, scale: float, minutes: float, seed: int, out_dir: Path,
     return rows  # type: ignore[return-value]
 
 
-def _scenario_file(out_dir: Path, wind, scale, minutes, seed) -> Path:
+def _scenario_file(out_dir: Path, wind, scale, minutes, seed, vehicle=None) -> Path:
     path = out_dir / "scenario_design.toml"
-    write_scenario(path, turbulence_scenario(wind, scale, minutes, seed))
+    write_scenario(path, turbulence_scenario(wind, scale, minutes, seed, vehicle=vehicle))
     return path
 
 
@@ -331,6 +337,10 @@ def _handler(args) -> int:
             print(f"lta turbulence: --winds {args.winds!r}: expected comma-separated wind "
                   "speeds in (0, 40] m/s", file=sys.stderr)  # fmt: skip
             return 2
+    if args.vehicle:  # a bad vehicle file is refused before anything starts
+        from plant_sim.vehicle import load_vehicle
+
+        vehicle_name = load_vehicle(args.vehicle).name
     above = pitch_above_ceiling(args.pitch, winds, layers)
     if above:
         print(f"lta turbulence: --pitch {args.pitch:g}: {above}", file=sys.stderr)
@@ -345,12 +355,14 @@ def _handler(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "command.txt").write_text(command + "\n")
     rows = run_sweep(winds, args.scale, args.minutes, seeds[0], out, args.gains, progress,
-                     seeds=seeds, layers=layers, workers=args.workers,
-                     pitch=args.pitch)  # fmt: skip
+                     seeds=seeds, layers=layers, workers=args.workers, pitch=args.pitch,
+                     vehicle=args.vehicle)  # fmt: skip
     seed_text = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {','.join(map(str, seeds))}"
     title = f"turbulence scale {args.scale:g}, {args.minutes:g} min per wind, {seed_text}"
     if args.pitch != SETPOINT[1]:
         title += f", pitch {args.pitch:g} deg"
+    if args.vehicle:
+        title += f", vehicle {vehicle_name}"
     if layers:
         title += f", --params {' '.join(Path(p).name for p in layers)}"
     write_report(rows, out, title, command)
@@ -529,6 +541,9 @@ def add_parser(subparsers):
     p.add_argument("--pitch", type=float, default=SETPOINT[1],
                    help=f"pitch set-point, deg (default {SETPOINT[1]:g}; within the firmware's "
                    "pitch ceiling at every wind)")  # fmt: skip
+    p.add_argument("--vehicle", default=None,
+                   help="vehicle TOML file (default: the default vehicle, bat35); --gains or "
+                   "the --params schedule must be made for it")  # fmt: skip
     p.add_argument("--seeds", default=None, help="comma-separated seeds (over --seed)")
     p.add_argument("--gains", default=None, help="gain schedule .parm (default: designed)")
     p.add_argument("--params", action="append", default=None,
