@@ -111,8 +111,10 @@ def fly_one(wind: float, seed: int, scale: float, minutes: float, run_dir: Path,
     path = run_dir / "scenario.toml"
     write_scenario(path, turbulence_scenario(wind, scale, minutes, seed, pitch, vehicle))
     sc = load_scenario(path)
-    g, rig = prepare_params(sc, run_dir, gains)
-    values = {**read_parm(g), **read_parm(rig), **read_layers(list(layers), require=False)}
+    over = read_layers(list(layers), require=False)
+    # a schedule in the layers replaces any designed one whole: none is designed then
+    g, rig = prepare_params(sc, run_dir, gains, design=int(over.get("SCH_COUNT", 0)) <= 0)
+    values = {**(read_parm(g) if g else {}), **read_parm(rig), **over}
     res = run_in_process(sc, values, run_dir, log_rate=20.0)
     hist = res["firmware"]["failsafes"]["history"]
     truth = read_truth(run_dir / "truth.csv")

@@ -62,10 +62,15 @@ class LaunchError(PlantError):
     """The rehearsal could not be started or did not finish (the message says why)."""
 
 
-def prepare_params(scenario: Scenario, out_dir: Path, gains: str | None) -> tuple[Path, Path]:
-    """Write ``gains.parm`` (unless given) and ``rig.parm`` into out_dir."""
+def prepare_params(
+    scenario: Scenario, out_dir: Path, gains: str | None, *, design: bool = True
+) -> tuple[Path | None, Path]:
+    """Write ``gains.parm`` (unless given, or ``design`` False: then None, the schedule
+    being in a parameter layer over it) and ``rig.parm`` into out_dir."""
     vehicle = load_vehicle(scenario.vehicle_file)
-    if gains is None:
+    if gains is None and not design:
+        gains_path = None
+    elif gains is None:
         print("  designing the gain schedule (trim + LQR + PI at each wind speed) ...", flush=True)
         designs = build_schedule(vehicle)
         gains_path = out_dir / "gains.parm"
