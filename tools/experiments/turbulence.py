@@ -100,10 +100,11 @@ def fly_one(wind: float, seed: int, scale: float, minutes: float, run_dir: Path,
             gains: str | None, layers=(), pitch: float = SETPOINT[1],
             vehicle: str | None = None) -> dict:  # fmt: skip
     """One flight of ``vehicle`` (default: the default vehicle) at the pitch set-point
-    ``pitch`` (deg): the scenario, the parameter
-    layers (``gains`` and the scenario's rig calibration, then ``layers`` over them in
-    order), the firmware in the loop; the row of figures (:func:`tension_metrics`,
-    :func:`flight_metrics`, the failsafes)."""
+    ``pitch`` (deg): the scenario, the parameter layers (``gains`` and the scenario's rig
+    calibration, then ``layers`` over them in order), the firmware in the loop; the row of
+    figures (:func:`tension_metrics`, :func:`flight_metrics`, the failsafes). The ceiling
+    the firmware applies follows its filtered wind, so in a gust above a mean wind near
+    ``ENV_HW_FROM``-``ENV_HW_FULL`` it may hold the set-point below ``pitch`` for a while."""
     from firmware.parameters import read_layers, read_parm
     from tools.rig.hil import prepare_params
 
