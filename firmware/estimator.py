@@ -122,6 +122,7 @@ class Estimator:
         self.len_correction = np.zeros(3)  # m, geometric minus encoder length, filtered
         self.len_correction_ref = np.zeros(3)  # m, the correction, slowly (FS_SLIP_TC)
         self._geometry = self._read_geometry(params)
+        self.compiled = True  # steady periods through steady_period (False: all in Python)
         self._tick_key, self._tick = None, None  # _tick_constants' cache
         self.base_turn = 0.0  # rad, the base's turn from its heading at encoder zero
         self.last_turntable_us = None
@@ -134,6 +135,10 @@ class Estimator:
         body_and_lengths(z3, z3, z3, 1.0, True, z3.copy(), z3.copy(), np.zeros(18), 0.0, z3,
                          True, z3, z3, z3, 1.0, z3.copy(), z3.copy(), 1.0, True, z33, 1.0, z3,
                          0.0, 0.0, 1.0, z33, z3, np.ones(3, dtype=bool))  # fmt: skip
+        steady_period(0.01, 0.0, 1.0, z3.copy(), z3, z3, z3.copy(), z3, 0.0, 0.0, 0.0, z3[:2].copy(),
+                      z3[:2], 1.0, True, z3.copy(), z3.copy(), np.zeros(18), z3, z3, z3, 1.0,
+                      z3.copy(), z3.copy(), 1.0, True, z33, 1.0, z3, 0.0, 0.0, 1.0, z33, z3.copy(),
+                      np.ones(3, dtype=bool))  # fmt: skip
 
     # ----------------------------------------------------------------- frame inputs
     # The frame inputs below are the per-frame path: _accept's test and bookkeeping
@@ -277,18 +282,25 @@ class Estimator:
         stale = consts[0]
         if max(self._ages(t_us, "imu_att", "alt", "gnss_pos")) > stale:
             return None
+        # into arrays kept for the purpose (the kernel reads them at once; none is kept)
+        pos = self._length_pos
+        pos[0], pos[1], pos[2] = pos_f[0], pos_f[1], -h
+        gain, winch, fresh = self._line_inputs(t_us, dt, tc, stale)
+        return gain, winch, pos, fresh
+
+    def _line_inputs(self, t_us: int, dt: float, tc: float, stale: float):
+        """:meth:`_length_inputs`' per-line part, its checks passed: (gain, winches (3, 3)
+        NED as the base is turned, lines with a fresh load cell (3,))."""
         _, winch, _ = self._geometry
         if self.base_turn != 0.0:  # the winches turn with the base
             c, s = math.cos(self.base_turn), math.sin(self.base_turn)
             winch = winch @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-        # into arrays kept for the purpose (the kernel reads them at once; none is kept)
-        pos, fresh = self._length_pos, self._length_fresh
-        pos[0], pos[1], pos[2] = pos_f[0], pos_f[1], -h
+        fresh = self._length_fresh
         s0, s1, s2 = self.tension_t_us
         fresh[0] = s0 is not None and (t_us - s0) * 1e-6 <= stale
         fresh[1] = s1 is not None and (t_us - s1) * 1e-6 <= stale
         fresh[2] = s2 is not None and (t_us - s2) * 1e-6 <= stale
-        return min(1.0, dt / tc), winch, pos, fresh
+        return min(1.0, dt / tc), winch, fresh
 
     # ----------------------------------------------------------------- fallbacks
     @property
@@ -347,13 +359,70 @@ class Estimator:
         )
 
     def update(self, t_us: int, dt: float) -> np.ndarray:
-        """Advance the estimate to ``t_us`` (one control period ``dt`` s); returns x (18,)."""
+        """Advance the estimate to ``t_us`` (one control period ``dt`` s); returns x (18,).
+
+        A steady period (every input fresh, no fallback, the filters and references
+        running, no gyro burst) is :func:`steady_period`, one compiled call; any other is
+        :meth:`update_python`, which is also the steady period's reference (the same
+        operations in the same order: the bits are the same)."""
+        consts = self._tick_constants(dt)
+        ages = self._ages(t_us, "imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel")
+        if self.compiled and max(ages) <= consts[0] and self._steady():
+            return self._update_steady(t_us, dt, consts)
+        return self.update_python(t_us, dt, consts, ages)
+
+    def _steady(self) -> bool:
+        """No fallback, the filters and references started and not lost, an altimeter
+        reading, and no gyro burst this period (:meth:`update`'s steady period, its
+        inputs' freshness apart)."""
+        att_ref, alt_ref = self.att_reference, self.alt_reference
+        return not (
+            self.att_fallback or self._alt_fallback or self.gnss_fallback
+            or self.alt_meas is None or self.alt_filter.value is None
+            or self.pos_filter.value is None or att_ref.value is None or att_ref.lost
+            or alt_ref.value is None or alt_ref.lost
+            or (self._rate_frames > 1 and self._burst + 1 >= BURST_PERIODS)
+        )  # fmt: skip
+
+    def _update_steady(self, t_us: int, dt: float, consts) -> np.ndarray:
+        """:meth:`update` of a steady period: :func:`steady_period`."""
+        stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, tc = (
+            consts
+        )
+        self._burst = self._burst + 1 if self._rate_frames > 1 else 0
+        self._rate_frames = 0
+        geometry = self._geometry
+        correct = geometry is not None and tc > 0.0
+        if correct:
+            gain, winch, fresh = self._line_inputs(t_us, dt, tc, stale)
+            attach, ea = geometry[0], geometry[2]
+        else:
+            gain, winch, fresh = 0.0, self._no_winch, self._no_lines
+            attach, ea = self._no_winch, 0.0
+        att_ref, alt_ref = self.att_reference, self.alt_reference
+        att_innov, alt_ref.value, alt_ref.innov, self.alt_filter.value = steady_period(
+            dt, ref_gain, alt_tc, self.att, self.att_meas, self.rate, att_ref.value,
+            self.v_ned, float(alt_ref.value), float(self.alt_meas),
+            float(self.alt_filter.value), self.pos_filter.value, self.pos_ne, a,
+            not self.filtered_once, self.v_body_f, self.rate_f, self.x, self.enc_pos,
+            self.enc_vel, lu0, metres_per_rev, self.len_correction, self.len_correction_ref,
+            slip_gain, correct, attach, ea, self.tension, len_db, tens_min, gain, winch,
+            self._length_pos, fresh,
+        )  # fmt: skip
+        att_ref.innov = att_innov
+        self.filtered_once = True
+        return self.x.copy()
+
+    def update_python(self, t_us: int, dt: float, consts=None, ages=None) -> np.ndarray:
+        """:meth:`update` in Python, every period's case (the steady period's reference)."""
+        if consts is None:
+            consts = self._tick_constants(dt)
+        if ages is None:
+            ages = self._ages(t_us, "imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel")
         stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, _ = (
-            self._tick_constants(dt)
+            consts
         )
-        age_att, age_rate, age_alt, age_pos, age_vel = self._ages(
-            t_us, "imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel"
-        )
+        age_att, age_rate, age_alt, age_pos, age_vel = ages
         att_fresh = age_att <= stale
         if att_fresh and not self.att_fallback:
             self.att[:] = self.att_meas
@@ -562,3 +631,66 @@ def body_and_lengths(att, v_ned, rate, a, first, v_body_f, rate_f, x, h, pos_f, 
     for i in range(3):
         x[12 + i] = lu_enc[i] + corr[i]
         x[15 + i] = enc_vel[i] * metres_per_rev
+
+
+@jit
+def _remainder(x, y):
+    """``math.remainder(x, y)`` (y finite and non-zero), compiled: CPython's own
+    ``m_remainder``, step for step (fmod is exact, so is every step after it)."""
+    absx, absy = abs(x), abs(y)
+    m = np.fmod(absx, absy)
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:  # half way: the even multiple
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
+    return math.copysign(1.0, x) * r
+
+
+@jit
+def steady_period(dt, ref_gain, alt_tc, att, att_meas, rate, att_ref, v_ned, alt_ref, alt_meas,
+                  h, pos_f, pos_ne, a, first, v_body_f, rate_f, x, enc_pos, enc_vel, len0,
+                  metres_per_rev, corr, corr_ref, k_slip, correct, attach, ea, tension,
+                  deadband, taut, gain, winch, pos, fresh):  # fmt: skip
+    """:meth:`Estimator.update` of a steady period (every input fresh, no fallback, the
+    filters and references running), compiled: the AHRS attitude into ``att``; the
+    attitude reference ``att_ref`` propagated by the gyros (eqs. 1-3) and corrected
+    toward the AHRS by ``ref_gain``; the altitude reference ``alt_ref`` by the GNSS
+    vertical speed, corrected toward the altimeter ``alt_meas``; the altitude ``h`` and
+    the position ``pos_f`` (in place) through their complementary filters (``alt_tc``);
+    then :func:`body_and_lengths` (its arguments, ``pos`` filled here). Returns (attitude
+    innovation, altitude reference, altitude innovation, altitude). Operation for
+    operation :meth:`Estimator.update_python`'s Python floats, in their order.
+    """
+    for j in range(3):
+        att[j] = att_meas[j]
+    # the attitude reference (Estimator._propagate, then _attitude_correct)
+    phi, theta, psi = att_ref[0], att_ref[1], att_ref[2]
+    p, q, r = rate[0], rate[1], rate[2]
+    sf, cf = math.sin(phi), math.cos(phi)
+    turn = q * sf + r * cf
+    r0 = phi + dt * (p + turn * math.tan(theta))
+    r1 = theta + dt * (q * cf - r * sf)
+    r2 = psi + dt * turn / math.cos(theta)
+    m0, m1, m2 = att_meas[0], att_meas[1], att_meas[2]
+    d0, d1, d2 = m0 - r0, m1 - r1, _remainder(m2 - r2, 2.0 * math.pi)
+    att_ref[0], att_ref[1], att_ref[2] = r0 + d0 * ref_gain, r1 + d1 * ref_gain, r2 + d2 * ref_gain
+    a0, a1 = abs(d0), abs(d1)
+    att_innov = a1 if a1 > a0 else a0  # Python's max(a0, a1)
+    # the altitude reference (_integrate, _difference, the correction)
+    v_up = -v_ned[2]
+    alt_ref = alt_ref + dt * v_up
+    alt_innov = alt_meas - alt_ref
+    alt_ref = alt_ref + alt_innov * ref_gain
+    # the complementary filters (ComplementaryFilter.correct)
+    h = h + dt * (v_up + (alt_meas - h) / alt_tc)
+    v0, v1 = pos_f[0], pos_f[1]
+    pos_f[0] = v0 + dt * (v_ned[0] + (pos_ne[0] - v0) / alt_tc)
+    pos_f[1] = v1 + dt * (v_ned[1] + (pos_ne[1] - v1) / alt_tc)
+    pos[0], pos[1], pos[2] = pos_f[0], pos_f[1], -h
+    body_and_lengths(att, v_ned, rate, a, first, v_body_f, rate_f, x, h, pos_f, True, enc_pos,
+                     enc_vel, len0, metres_per_rev, corr, corr_ref, k_slip, correct, attach, ea,
+                     tension, deadband, taut, gain, winch, pos, fresh)  # fmt: skip
+    return att_innov, alt_ref, alt_innov, h
