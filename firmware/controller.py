@@ -220,6 +220,12 @@ class MultivariablePI:
             self._limits_array(), self.x0, np.zeros(n_y, self.dtype), self.integral, self.u_prev,
             self.Kw, False, self.integrating_outputs,
         )  # fmt: skip
+        pi_step_into(
+            self.Kd, self.Kp, self.Ki, self.Ki_pinv, self.C, self.x0, self.u0,
+            self._limits_array(), self.x0, np.zeros(n_y, self.dtype), self.integral, self.u_prev,
+            self.Kw, False, self.integrating_outputs, self.error.copy(), self.unconstrained.copy(),
+            self.limited.copy(),
+        )  # fmt: skip
 
     def set_feedforward(self, Kw) -> None:
         """Set the wind feed-forward gain Kw (3,), m/s per m/s (zero turns the term off)."""
@@ -281,7 +287,7 @@ class MultivariablePI:
     def step(self, x_est, setpoint, wind_dev: float = 0.0, setpoint_rate=None) -> np.ndarray:
         """One control period: winch line speed commands (3,) in m/s, in ``dtype``.
 
-        The arithmetic is :func:`pi_step` (compiled); :meth:`step_numpy` is the same law
+        The arithmetic is :func:`pi_step_into` (compiled); :meth:`step_numpy` is the same law
         in numpy, its reference.
 
         Parameters
@@ -296,19 +302,19 @@ class MultivariablePI:
         dt_ = self.dtype
         x = np.asarray(x_est, dtype=dt_).reshape(self.n_x)
         r = np.asarray(setpoint, dtype=dt_).reshape(self.n_y)
-        ff, use_ff = self.feedforward(wind_dev, r, setpoint_rate)
-        u, e, v, limited, integral, alpha = pi_step(
+        if self._feedforward or self._ref_feedforward:
+            ff, use_ff = self.feedforward(wind_dev, r, setpoint_rate)
+        else:  # what feedforward() returns then, without the call
+            ff, use_ff = self.Kw, False
+        # the error, the unconstrained command and the limited flags in place (the arrays
+        # reset() made), the commands and the integral returned
+        self.u_prev, self.integral, alpha = pi_step_into(
             self.Kd, self.Kp, self.Ki, self.Ki_pinv, self.C, self.x0, self.u0,
             self._limits_array(), x, r, self.integral, self.u_prev, ff, use_ff,
-            self.integrating_outputs,
+            self.integrating_outputs, self.error, self.unconstrained, self.limited,
         )  # fmt: skip
-        self.integral = integral
-        self.u_prev = u
-        self.error = e
-        self.unconstrained = v
-        self.limited = limited
         self.integrating = float(alpha)
-        return u.copy()
+        return self.u_prev.copy()
 
     def _limits_array(self) -> np.ndarray:
         """(dt, v_max, a_max dt, k_aw, 0, 1) in ``dtype`` for :func:`pi_step`, made again
@@ -370,17 +376,32 @@ def _minimum(a, b):
 
 @jit
 def pi_step(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff, use_ff, imask):
+    """:func:`pi_step_into` with its outputs made here: (u, e, v, limited, integral', c)."""
+    e = np.empty_like(r)
+    v = np.empty_like(u0)
+    limited = np.empty(u0.shape[0], dtype=np.bool_)
+    u, integral_new, alpha = pi_step_into(
+        Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff, use_ff, imask,
+        e, v, limited,
+    )  # fmt: skip
+    return u, e, v, limited, integral_new, alpha
+
+
+@jit
+def pi_step_into(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff, use_ff,
+                 imask, e_out, v_out, limited):  # fmt: skip
     """One step of the control law (the module docstring's equations), compiled.
 
     A pure function over arrays, all of one float type (float32 on the firmware):
     ``limits`` = (dt, v_max, a_max dt, k_aw, 0, 1) in that type, ``x`` the state (N,),
     ``r`` the set-points (m,), ``integral`` (m,) and ``u_prev`` (k,) the state of the
     law, ``ff`` (k,) the feed-forward terms, added when ``use_ff``, ``imask`` (m,) 1 per
-    output whose error is integrated (0: held). Returns (u, e,
-    v, limited, integral', c): the commands, the output error, the unconstrained command,
-    which winches are limited, the new integral and the fraction c of the period's error
-    integrated. Matrix products go through the BLAS numpy's ``@``
-    uses, elementwise operations in the order of :meth:`MultivariablePI.step_numpy`.
+    output whose error is integrated (0: held). Writes the output error into ``e_out``
+    (m,), the unconstrained command into ``v_out`` (k,) and which winches are limited into
+    ``limited`` (k,); returns (u, integral', c): the commands, the new integral and the
+    fraction c of the period's error integrated. Matrix products go through the BLAS
+    numpy's ``@`` uses, elementwise operations in the order of
+    :meth:`MultivariablePI.step_numpy`.
     """
     dt, vmax, max_delta, aw, zero, one = (
         limits[0], limits[1], limits[2], limits[3], limits[4], limits[5]
@@ -416,10 +437,11 @@ def pi_step(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff, 
                 frac = one
             alpha = frac if j == 0 else _minimum(alpha, frac)
     integral_new = (integral + (alpha * dt) * ei) + (dt * aw) * np.dot(Ki_pinv, excess)
-    limited = np.empty(n_u, dtype=np.bool_)
     for j in range(n_u):
         limited[j] = (excess[j] != zero) or (u[j] != u_s[j])
-    return u, e, v, limited, integral_new, alpha
+    e_out[:] = e
+    v_out[:] = v
+    return u, integral_new, alpha
 
 
 __all__ = [
