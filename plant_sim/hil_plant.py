@@ -381,6 +381,7 @@ class PlantNode:
             self._input_vel[mc.frame_id] = (mc, n, mc.signals.index("Input_Vel"))
         self.rows = None
         self._file = None
+        self._pending: list[tuple] = []  # truth rows not yet written (end_period)
         if out_dir is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
             self._file = (out_dir / "truth.csv").open("w", newline="")
@@ -506,21 +507,25 @@ class PlantNode:
         self._record_gap(k)
         tension = p.advance()
         if self.rows is not None and k % self.truth_every == 0:
-            self._file.write(
-                TRUTH_ROW
-                % (
-                    k * self._period,
-                    *x_prev.tolist(),
-                    *tension.tolist(),
-                    *p.ucmd.tolist(),
-                    p.wind[k * self._spp, 0],
-                )
-            )
+            # the row's values now, its text with the second's other rows at the flush
+            self._pending.append(
+                (k * self._period, *x_prev.tolist(), *tension.tolist(), *p.ucmd.tolist(),
+                 p.wind[k * self._spp, 0])
+            )  # fmt: skip
             if k % self._flush_every == 0:
+                self._write_pending()
                 self._file.flush()  # a killed plant leaves its rows up to the last second
+
+    def _write_pending(self) -> None:
+        """The rows kept since the last flush into the file, formatted together (the same
+        bytes as one write a row: formatting a second's rows in one go is faster)."""
+        if self._pending:
+            self._file.write("".join([TRUTH_ROW % row for row in self._pending]))
+            self._pending.clear()
 
     def close(self) -> None:
         if self._file:
+            self._write_pending()
             self._file.close()
             self._file = None
 
