@@ -194,6 +194,7 @@ class FlightController:
             Task("gc", self._gc_task, GC_RATE_HZ, budget_us=2000, priority=10),
         ]
         self.log_file = None
+        self._log_rows: list[tuple] = []  # firmware_log.csv rows not yet written (_log_task)
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
             self.log_file = (log_dir / "firmware_log.csv").open("w", newline="")
@@ -928,16 +929,24 @@ class FlightController:
     def _log_task(self, now_us: int) -> None:
         if now_us - self._log_flushed_us >= 1_000_000:
             self._log_flushed_us = now_us
+            self._write_log_rows()
             self.log_file.flush()  # a killed process leaves its log up to the last second
         sp = self.setpoint or (math.nan,) * 3
         h, th, ph = self.measured_outputs()
-        self.log_file.write(
-            LOG_ROW
-            % (
+        # the row's values now, its text with the second's other rows at the flush
+        self._log_rows.append(
+            (
                 now_us * 1e-6, self.mode, int(self.armed), sp[0], sp[1], sp[2], h, th, ph,
                 *self.commands.tolist(), self.wind_f or 0.0, *self.x_est[LINE_LENGTHS].tolist(),
             )
         )  # fmt: skip
+
+    def _write_log_rows(self) -> None:
+        """The log rows kept since the last flush into the file, formatted together (the
+        same bytes as one write a row)."""
+        if self._log_rows:
+            self.log_file.write("".join([LOG_ROW % row for row in self._log_rows]))
+            self._log_rows.clear()
 
     # ------------------------------------------------------------------ loops
     def run_lockstep(self, stop=lambda: False, idle_timeout_s: float | None = None) -> None:
@@ -999,6 +1008,7 @@ class FlightController:
 
     def close(self) -> None:
         if self.log_file:
+            self._write_log_rows()
             self.log_file.close()
             self.log_file = None
 
