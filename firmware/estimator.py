@@ -135,8 +135,9 @@ class Estimator:
         body_and_lengths(z3, z3, z3, 1.0, True, z3.copy(), z3.copy(), np.zeros(18), 0.0, z3,
                          True, z3, z3, z3, 1.0, z3.copy(), z3.copy(), 1.0, True, z33, 1.0, z3,
                          0.0, 0.0, 1.0, z33, z3, np.ones(3, dtype=bool))  # fmt: skip
-        steady_period(0.01, 0.0, 1.0, z3.copy(), z3, z3, z3.copy(), z3, 0.0, 0.0, 0.0, z3[:2].copy(),
-                      z3[:2], 1.0, True, z3.copy(), z3.copy(), np.zeros(18), z3, z3, z3, 1.0,
+        z2 = np.zeros(2)
+        steady_period(0.01, 0.0, 1.0, z3.copy(), z3, z3, z3.copy(), z3, 0.0, 0.0, 0.0, z2.copy(),
+                      z2, 1.0, True, z3.copy(), z3.copy(), np.zeros(18), z3, z3, z3, 1.0,
                       z3.copy(), z3.copy(), 1.0, True, z33, 1.0, z3, 0.0, 0.0, 1.0, z33, z3.copy(),
                       np.ones(3, dtype=bool))  # fmt: skip
 
@@ -386,9 +387,7 @@ class Estimator:
 
     def _update_steady(self, t_us: int, dt: float, consts) -> np.ndarray:
         """:meth:`update` of a steady period: :func:`steady_period`."""
-        stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, tc = (
-            consts
-        )
+        stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, tc = consts
         self._burst = self._burst + 1 if self._rate_frames > 1 else 0
         self._rate_frames = 0
         geometry = self._geometry
@@ -419,9 +418,7 @@ class Estimator:
             consts = self._tick_constants(dt)
         if ages is None:
             ages = self._ages(t_us, "imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel")
-        stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, _ = (
-            consts
-        )
+        stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, _ = consts
         age_att, age_rate, age_alt, age_pos, age_vel = ages
         att_fresh = age_att <= stale
         if att_fresh and not self.att_fallback:

@@ -44,9 +44,11 @@ def _state(est: Estimator) -> bytes:
     parts = [est.x, est.att, est.v_body_f, est.rate_f, est.len_correction,
              est.len_correction_ref, est.att_reference.value, est.pos_filter.value]  # fmt: skip
     scalars = [est.alt_filter.value, est.alt_reference.value, est.att_innov, est.alt_innov]
-    return b"".join(np.asarray(a, float).tobytes() for a in parts) + np.array(
-        [np.nan if v is None else v for v in scalars], float
-    ).tobytes() + bytes([est._burst, est.att_reference.lost, est.alt_reference.lost])
+    return (
+        b"".join(np.asarray(a, float).tobytes() for a in parts)
+        + np.array([np.nan if v is None else v for v in scalars], float).tobytes()
+        + bytes([est._burst, est.att_reference.lost, est.alt_reference.lost])
+    )
 
 
 def test_steady_period_is_the_python_update_bit_for_bit():
