@@ -933,13 +933,16 @@ class FlightController:
             self.log_file.flush()  # a killed process leaves its log up to the last second
         sp = self.setpoint or (math.nan,) * 3
         h, th, ph = self.measured_outputs()
-        # the row's values now, its text with the second's other rows at the flush
+        # the row's values now, its text with the second's other rows at the flush (in
+        # lockstep; in real time at once, no second's formatting in one tick's task)
         self._log_rows.append(
             (
                 now_us * 1e-6, self.mode, int(self.armed), sp[0], sp[1], sp[2], h, th, ph,
                 *self.commands.tolist(), self.wind_f or 0.0, *self.x_est[LINE_LENGTHS].tolist(),
             )
         )  # fmt: skip
+        if self.realtime:
+            self._write_log_rows()
 
     def _write_log_rows(self) -> None:
         """The log rows kept since the last flush into the file, formatted together (the

@@ -507,11 +507,14 @@ class PlantNode:
         self._record_gap(k)
         tension = p.advance()
         if self.rows is not None and k % self.truth_every == 0:
-            # the row's values now, its text with the second's other rows at the flush
+            # the row's values now, its text with the second's other rows at the flush (in
+            # lockstep)
             self._pending.append(
                 (k * self._period, *x_prev.tolist(), *tension.tolist(), *p.ucmd.tolist(),
                  p.wind[k * self._spp, 0])
             )  # fmt: skip
+            if not self.lockstep:  # real time: no second's formatting in one period
+                self._write_pending()
             if k % self._flush_every == 0:
                 self._write_pending()
                 self._file.flush()  # a killed plant leaves its rows up to the last second
