@@ -215,11 +215,6 @@ class MultivariablePI:
         self.integrating_outputs = np.ones(n_y, dtype=self.dtype)
         self.reset()
         # The compiled step is loaded (or compiled) now, not in the first control period.
-        pi_step(
-            self.Kd, self.Kp, self.Ki, self.Ki_pinv, self.C, self.x0, self.u0,
-            self._limits_array(), self.x0, np.zeros(n_y, self.dtype), self.integral, self.u_prev,
-            self.Kw, False, self.integrating_outputs,
-        )  # fmt: skip
         pi_step_into(
             self.Kd, self.Kp, self.Ki, self.Ki_pinv, self.C, self.x0, self.u0,
             self._limits_array(), self.x0, np.zeros(n_y, self.dtype), self.integral, self.u_prev,
@@ -253,6 +248,8 @@ class MultivariablePI:
         """The feed-forward terms' sum (3,) in ``dtype``, and whether there is any:
         Kw dw + Ka (r - C x0) + Kv dr/dt, each only when its gains are set (``setpoint``
         r and ``setpoint_rate`` dr/dt (m,) are read only then; None: zero)."""
+        if not (self._feedforward or self._ref_feedforward):
+            return self.Kw, False  # no gain set: no term, and no arithmetic in the loop
         f = self.dtype.type
         ff = self.Kw * f(wind_dev) if self._feedforward else self.Kw
         if self._ref_feedforward:
@@ -302,10 +299,7 @@ class MultivariablePI:
         dt_ = self.dtype
         x = np.asarray(x_est, dtype=dt_).reshape(self.n_x)
         r = np.asarray(setpoint, dtype=dt_).reshape(self.n_y)
-        if self._feedforward or self._ref_feedforward:
-            ff, use_ff = self.feedforward(wind_dev, r, setpoint_rate)
-        else:  # what feedforward() returns then, without the call
-            ff, use_ff = self.Kw, False
+        ff, use_ff = self.feedforward(wind_dev, r, setpoint_rate)
         # the error, the unconstrained command and the limited flags in place (the arrays
         # reset() made), the commands and the integral returned
         self.u_prev, self.integral, alpha = pi_step_into(

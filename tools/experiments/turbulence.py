@@ -294,9 +294,9 @@ def pitch_above_ceiling(pitch: float, winds, layers=()) -> str | None:
     above it the firmware would ramp the set-point down, and the flight would not be the
     one asked for."""
     from firmware.flight_controller import pitch_ceiling
-    from firmware.parameters import BY_NAME, read_layers
+    from firmware.parameters import ParamStore, read_layers
 
-    p = {n: d.default for n, d in BY_NAME.items()}
+    p = ParamStore()  # the firmware's defaults, the layers over them (checked as it checks)
     p.update(read_layers(list(layers), require=False))
     if not math.isfinite(pitch) or pitch < p["ENV_PITCH_MIN"]:
         return f"expected a pitch in degrees of at least ENV_PITCH_MIN ({p['ENV_PITCH_MIN']:g})"
