@@ -49,6 +49,7 @@ from .mavlink.contract import HOLD, MANUAL, MODE_NAMES, RECOVER, STANDBY, TRACK
 from .parameters import ParamStore
 from .schedule_follower import SCHEDULE_PERIOD, ScheduleFollower
 from .scheduler import Scheduler, Task
+from .setpoint_shaping import shaped_step
 from .state_layout import LINE_LENGTHS, LU0, OUTPUT_C, PHI, THETA, ZD
 from .tension_governor import TensionGovernor, hand_back
 from .turntable import TurntablePointer
@@ -166,6 +167,8 @@ class FlightController:
         self.commands = np.zeros(3)  # line speed, m/s
         self.line_speed_sent = np.zeros(3)  # what the last Set_Input_Vel frames said, m/s
         self.setpoint_rate = [0.0, 0.0, 0.0]  # the set-point ramp's rates this tick
+        self._alt_speed = 0.0  # the altitude set-point's speed (CTL_ALT_ACC > 0), m/s
+        self._alt_accel = 0.0  # CTL_ALT_ACC, cached with the ramp rates
         self.alt_leash_held = False  # the altitude ramp waits for the vehicle
         self.drives = [DriveStatus() for _ in range(3)]
         self.turntable = DriveStatus()  # node 4, the base's turntable
@@ -349,6 +352,7 @@ class FlightController:
         """Preload the integral so the first command after a switch is the current one."""
         if self.setpoint is None:
             return
+        self._alt_speed = 0.0  # the set-point starts again from rest
         c = self.ctl
         x = self.est.in_base_frame(self.x_est).astype(c.dtype)
         e = np.asarray(self.setpoint, dtype=c.dtype) - c.C @ x
@@ -629,11 +633,17 @@ class FlightController:
         target = self._pitch_limited(self.fs.target(self.target))
         rates = self._ramp_rates()
         for i in range(3):
-            step = rates[i] * self.dt
-            d = target[i] - self.setpoint[i]
-            move = max(-step, min(step, d))
+            if i == 0 and self._alt_accel > 0.0:  # CTL_ALT_ACC: the climb eased in and out
+                move, self._alt_speed = shaped_step(self.setpoint[0], self._alt_speed,
+                                                    target[0], rates[0], self._alt_accel,
+                                                    self.dt)  # fmt: skip
+            else:
+                step = rates[i] * self.dt
+                move = max(-step, min(step, target[i] - self.setpoint[i]))
             if i == 0:
                 move = self._alt_leashed(move)
+                if move == 0.0:
+                    self._alt_speed = 0.0  # held by the leash: it starts again from rest
             self.setpoint_rate[i] = move / self.dt  # the reference feed-forward's rate
             self.setpoint[i] += move
 
@@ -669,6 +679,7 @@ class FlightController:
         if version is None or version != self._ramp_key:
             att = math.radians(p["CTL_ATT_RAMP"])
             self._ramp, self._ramp_key = (p["CTL_ALT_RAMP"], att, att), version
+            self._alt_accel = p["CTL_ALT_ACC"]
         return self._ramp
 
     def _pitch_ceiling(self) -> float:

@@ -75,6 +75,9 @@ def _base_definitions() -> list[ParamDef]:
         # columns would take part of the roll state feedback out of an LQ servo's split Kd).
         d("CTL_ENABLE_ROLL", 1, 0, 1, "", "accept roll set-points other than level", integer=True),
         d("CTL_ALT_RAMP", 0.5, 0.01, 5.0, "m/s", "altitude set-point ramp rate"),
+        # 0: the ramp starts and stops at full rate (firmware/setpoint_shaping.py says why
+        # a limit helps under the reference feed-forward)
+        d("CTL_ALT_ACC", 0.0, 0.0, 5.0, "m/s/s", "altitude set-point acceleration limit (0 off)"),
         d("CTL_ALT_LEASH", 5.0, 0.0, 100.0, "m", "altitude ramp waits beyond this lag (0 off)"),
         d("CTL_ATT_RAMP", 0.5, 0.01, 10.0, "deg/s", "pitch and roll set-point ramp rate"),
         d("CTL_AW_GAIN", 2.0, 0.0, 100.0, "1/s", "anti-windup back-calculation gain"),

@@ -41,7 +41,12 @@ from firmware.parameters import write_parm
 from plant_sim.vehicle import load_vehicle
 from tools.cli_args import positive_float
 from tools.design.control_design import DesignError
-from tools.design.envelope_design import DESIGNS, build_envelope_schedule, schedule_decays
+from tools.design.envelope_design import (
+    DESIGNS,
+    build_envelope_schedule,
+    flight_settings,
+    schedule_decays,
+)
 from tools.design.paper import DESIGN_ALTITUDE, DESIGN_PITCH, TARGETS, run_wind
 from tools.design.schedule_builder import DEFAULT_WINDS, closed_loop_decay, schedule_params
 from tools.experiments.run_metrics import read_truth
@@ -86,6 +91,7 @@ def gains_file(designs, path: Path, title: str) -> Path:
     params["CTL_ENABLE_ROLL"] = 1.0
     # the anemometer feed-forward the design was made for (0: off, the law unchanged)
     params["CTL_WIND_FF"] = float(designs[0].extra.get("wind_ff", 0.0))
+    params.update(flight_settings(designs[0]))  # and the rest it is flown with
     write_parm(path, params, title)
     return path
 

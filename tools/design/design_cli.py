@@ -52,7 +52,12 @@ from plant_sim.vehicle import Vehicle, load_vehicle
 from tools.cli_args import finite_float, nonnegative_float, positive_float
 from tools.design import tuning as tuning_mod
 from tools.design.control_design import Design, DesignError, design, simulate_linear, step_metrics
-from tools.design.envelope_design import DESIGNS, OUTPUTS3, build_envelope_schedule
+from tools.design.envelope_design import (
+    DESIGNS,
+    OUTPUTS3,
+    build_envelope_schedule,
+    flight_settings,
+)
 from tools.design.linearise import (
     OUTPUT_NAMES,
     check_against_nonlinear,
@@ -625,13 +630,7 @@ def run(args) -> int:
     # at some winds only: the zero columns there say so)
     designs = schedule if args.schedule else [d]
     params["CTL_ENABLE_ROLL"] = 1.0 if any("roll" in x.output_names for x in designs) else 0.0
-    if d.extra.get("wind_ff"):  # lqi-split-ff: the anemometer feed-forward it was made for
-        params["CTL_WIND_FF"] = float(d.extra["wind_ff"])
-    if str(d.extra.get("design", "")).startswith("lqi-split"):
-        # Its Kp already holds the step's reference (Kx Nx + Nu); the ramp's rate is fed
-        # forward on top (CTL_REF_FF, firmware.controller): the rehearsals' 10 m climbs
-        # settle in 28-29 s instead of 50-51 s (tools/experiments/results/hil/).
-        params["CTL_REF_FF"] = 1.0
+    params.update(flight_settings(d))  # the feed-forwards and shaping it is flown with
     write_parm(
         out / "gains.parm",
         params,

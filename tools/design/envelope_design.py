@@ -364,6 +364,31 @@ def build_envelope_schedule(
     return out
 
 
+#: m/s^2: the altitude set-point's acceleration limit the split designs are flown with
+#: (CTL_ALT_ACC, ``firmware/setpoint_shaping.py``). The hil rehearsals (``lta sim``, seed
+#: 7, sensor noise on, bat35) with 0 / 0.02 / 0.03 / 0.05: at 15 m/s the 2 deg pitch step
+#: overshoots 76 / 8.1 / 8.2 / 14.3 % and the 10 m climb settles in 28.1 / 41.4 / 35.6 /
+#: 32.0 s; at 8 m/s 0.03 takes the 5 deg step's overshoot from 5.2 to 2.0 % and the climb's
+#: settling from 28.6 to 37.2 s (the target is 40 s).
+SPLIT_ALT_ACC = 0.03
+
+
+def flight_settings(d: Design) -> dict[str, float]:
+    """The firmware parameters a design is flown with beside its gains: the anemometer
+    feed-forward it was made for (``lqi-split-ff``, CTL_WIND_FF), and for the split designs
+    (whose Kp already holds the step's reference, Kx Nx + Nu) the ramp's rate fed forward
+    on top (CTL_REF_FF: the rehearsals' 10 m climbs settle in 28-29 s instead of 50-51 s,
+    ``tools/experiments/results/hil/``) and the climb eased in and out (CTL_ALT_ACC,
+    :data:`SPLIT_ALT_ACC`)."""
+    out = {}
+    if d.extra.get("wind_ff"):
+        out["CTL_WIND_FF"] = float(d.extra["wind_ff"])
+    if str(d.extra.get("design", "")).startswith("lqi-split"):
+        out["CTL_REF_FF"] = 1.0
+        out["CTL_ALT_ACC"] = SPLIT_ALT_ACC
+    return out
+
+
 #: The anemometer feed-forward fraction of ``lqi-split-ff`` (CTL_WIND_FF).
 WIND_FF = 1.0
 #: The pitch set-points (deg) of the split designs' layers: the schedule is over wind and
