@@ -47,6 +47,7 @@ from tools.design.envelope_design import (
     flight_settings,
     schedule_decays,
 )
+from tools.design.nonlinear_check import SetpointPath
 from tools.design.paper import DESIGN_ALTITUDE, DESIGN_PITCH, TARGETS, run_wind
 from tools.design.schedule_builder import DEFAULT_WINDS, closed_loop_decay, schedule_params
 from tools.experiments.run_metrics import read_truth
@@ -56,6 +57,14 @@ from tools.json_out import json_ready
 ENVELOPE = (4.0, 25.0)  # m/s, the schedule's wind range
 MIN_DECAY = 0.02  # 1/s, the target
 SLACK_MAX_PCT = 1.0  # %, the target
+
+
+#: What the step test's line says of ``--setpoint-path``.
+PATH_NOTE = {
+    "step": "",
+    "firmware": ", flown through the firmware's set-point path (ramps, CTL_ALT_ACC, the "
+    "reference feed-forward; the metrics from the moment of the step)",
+}
 
 
 def _stderr(msg: str) -> None:
@@ -96,9 +105,13 @@ def gains_file(designs, path: Path, title: str) -> Path:
     return path
 
 
-def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, out: Path) -> dict:
+def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, out: Path,
+               setpoint_path: str = "step") -> dict:  # fmt: skip
     t0 = time.perf_counter()
     step_s, flight_s = schedules(design, vehicle, winds)
+    # "firmware": the steps flown through the set-point path the design is flown with
+    path = (SetpointPath.from_params(flight_settings(step_s[0]))
+            if setpoint_path == "firmware" else None)  # fmt: skip
     res = {"design": design, "points": [], "step": [], "turbulence": []}
     # per wind: the slowest decay over the schedule's points there (every pitch layer and
     # the pitch half-way between layers, for a schedule over wind and pitch)
@@ -117,7 +130,7 @@ def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, o
         for p, d in zip(res["points"], step_s, strict=True):
             p["decay_step_schedule_per_s"] = closed_loop_decay(d)
     for w in winds:
-        r = run_wind(w, step_s, vehicle)
+        r = run_wind(w, step_s, vehicle, setpoint_path=path)
         res["step"].append({k: v for k, v in r.items() if k not in ("why",)})
         _stderr(f"compare: {design} step {w:g} m/s {'PASS' if r['pass'] else 'FAIL'} "
                 f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
@@ -297,7 +310,7 @@ def run(args) -> int:
     for d in args.designs:
         try:
             res = run_design(d, vehicle, winds, turb_winds, args.turb_minutes, args.seeds,
-                             args.scale, out)  # fmt: skip
+                             args.scale, out, args.setpoint_path)  # fmt: skip
         except DesignError as exc:  # a design this vehicle does not admit: said, not hidden
             failed[d] = str(exc)
             _stderr(f"compare: {d}: no design on this vehicle: {exc}")
@@ -312,7 +325,8 @@ def run(args) -> int:
     text = [
         "# Designs compared",
         "",
-        f"Step test: lta paper's (targets: 2 % settling <= {TARGETS['settling_s']:g} s, overshoot "
+        f"Step test: lta paper's{PATH_NOTE[args.setpoint_path]} (targets: 2 % settling <= "
+        f"{TARGETS['settling_s']:g} s, overshoot "
         f"<= {100 * TARGETS['overshoot']:g} %, recovery <= {TARGETS['recovery_s']:g} s). "
         f"Turbulence: Dryden scale {args.scale:g}, {args.turb_minutes:g} min per wind, seeds "
         f"{', '.join(str(s) for s in args.seeds)} (slack: some tension < 50 N; target "
@@ -366,6 +380,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=_seed, nargs="+", default=[1, 2, 3])
     p.add_argument("--scale", type=float, default=1.0, help="Dryden turbulence scale")
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
+    p.add_argument("--setpoint-path", choices=tuple(PATH_NOTE), default="step",
+                   help="step: the set-points step (the paper's test); firmware: the steps "
+                        "flown through the firmware's ramps, acceleration limit and "
+                        "reference feed-forward the design is flown with")  # fmt: skip
     p.set_defaults(func=run)
     return p
 

@@ -55,6 +55,7 @@ from firmware.controller import MultivariablePI, lowpass_coefficient, wind_feedf
 from firmware.gain_schedule import GainSchedule
 from firmware.parameters import BY_NAME
 from firmware.schedule_follower import SCHEDULE_PERIOD, WIND_FILTER_TC, ScheduleFollower
+from firmware.setpoint_shaping import shaped_step
 from firmware.state_layout import OUTPUT_C  # (altitude, pitch, roll) = (-z, theta, phi)
 from plant_sim.dynamics import body_loads, derivative, make_workspace
 from plant_sim.integrator import DEFAULT_STEP, rk4_step_into
@@ -114,6 +115,62 @@ class StepScenario:
         return d
 
 
+@dataclass(frozen=True)
+class SetpointPath:
+    """The firmware's set-point path, for a step test flown as the firmware flies an
+    operator's step (``FlightController._ramp_setpoint``): the altitude set-point moves at
+    ``alt_rate`` m/s with the acceleration limit ``alt_accel`` m/s^2 (0: none,
+    :func:`firmware.setpoint_shaping.shaped_step`) and waits beyond ``leash`` m of lag
+    (0: off), pitch and roll move at ``att_rate`` rad/s, and with ``ref_ff`` > 0 the
+    reference feed-forward (the schedule's Ka, Kv times ``ref_ff``) is on and each
+    output's integral is held while its set-point moves. The metrics are still taken
+    against the step's targets from the moment of the step: the path is the controller's
+    reference filter (a two-degree-of-freedom controller's), not a later command."""
+
+    alt_rate: float
+    att_rate: float
+    alt_accel: float = 0.0
+    leash: float = 0.0
+    ref_ff: float = 0.0
+
+    @classmethod
+    def from_params(cls, values: dict | None = None) -> SetpointPath:
+        """The path of a parameter set (CTL_ALT_RAMP, CTL_ATT_RAMP deg/s, CTL_ALT_ACC,
+        CTL_ALT_LEASH, CTL_REF_FF), the firmware's defaults for what it does not hold."""
+        v = {
+            name: float(BY_NAME[name].default)
+            for name in (
+                "CTL_ALT_RAMP",
+                "CTL_ATT_RAMP",
+                "CTL_ALT_ACC",
+                "CTL_ALT_LEASH",
+                "CTL_REF_FF",
+            )
+        }
+        v.update({k: float(x) for k, x in (values or {}).items() if k in v})
+        return cls(v["CTL_ALT_RAMP"], math.radians(v["CTL_ATT_RAMP"]), v["CTL_ALT_ACC"],
+                   v["CTL_ALT_LEASH"], v["CTL_REF_FF"])  # fmt: skip
+
+    def step(self, sp, speed: float, goal, altitude: float, dt: float):
+        """One period: the set-point ``sp`` (3,) moved toward ``goal`` in place; returns
+        (the rates (3,), the altitude set-point's speed)."""
+        rates = [0.0, 0.0, 0.0]
+        for i in range(3):
+            if i == 0 and self.alt_accel > 0.0:
+                move, speed = shaped_step(sp[0], speed, goal[0], self.alt_rate,
+                                          self.alt_accel, dt)  # fmt: skip
+            else:
+                lim = (self.alt_rate if i == 0 else self.att_rate) * dt
+                move = max(-lim, min(lim, goal[i] - sp[i]))
+            if i == 0 and self.leash > 0.0 and move != 0.0:
+                lag = sp[0] - altitude
+                if lag * move > 0.0 and abs(lag) > self.leash:
+                    move, speed = 0.0, 0.0
+            rates[i] = move / dt
+            sp[i] += move
+        return rates, speed
+
+
 def as_designs(design_or_schedule) -> list[Design]:
     """A Design or a sequence of Designs (a schedule), as a list sorted by wind speed."""
     if isinstance(design_or_schedule, Design):
@@ -158,6 +215,8 @@ def bumpless(ctl: MultivariablePI, x, setpoint, command=None) -> None:
     cmd = np.zeros(ctl.n_u) if command is None else np.asarray(command, float)
     e = np.asarray(setpoint, dtype=ctl.dtype) - ctl.C @ x
     want = cmd.astype(ctl.dtype) - (ctl.u0 - ctl.Kd @ (x - ctl.x0) + ctl.Kp @ e)
+    if ctl._ref_feedforward:  # the reference's share (no ramp rate at the switch)
+        want = want - ctl.feedforward(0.0, setpoint)[0]
     ctl.integral = (np.linalg.pinv(ctl.Ki.astype(np.float64)) @ want.astype(np.float64)).astype(
         ctl.dtype
     )
@@ -182,6 +241,7 @@ def closed_loop_nonlinear(
     abort_overshoot: float | None = None,
     prune_settling: float | None = None,
     progress: Callable[[float, float], None] | None = None,
+    setpoint_path: SetpointPath | None = None,
     **scenario_kw,
 ) -> dict:
     """Run the nonlinear plant in closed loop with the firmware controller core.
@@ -212,6 +272,9 @@ def closed_loop_nonlinear(
         2 % band: its settling time is then known to exceed t - t_step (a search's
         shortcut against a candidate that already settles faster).
     progress : callable(t, duration), optional, called every 10 s of simulated time
+    setpoint_path : SetpointPath, optional
+        Fly the step through the firmware's set-point path (ramps, acceleration limit,
+        reference feed-forward); None (default): the set-points step (the paper's test).
 
     Returns
     -------
@@ -240,10 +303,16 @@ def closed_loop_nonlinear(
     # filter_wind False: the schedule follows the true wind unfiltered.
     follower = ScheduleFollower(sched, SCHEDULE_PERIOD, WIND_FILTER_TC if filter_wind else None)
     follower.seed(w0)
+    path = setpoint_path
     if len(designs) > 1:
-        # the pitch set-point in force at k = 0 (the target when the step is at t = 0)
-        sp0 = sc.targets if sc.t_step <= 0.0 else sc.initial_outputs
+        # the pitch set-point in force at k = 0 (the target when the step is at t = 0; the
+        # start, where the path ramps to it)
+        sp0 = sc.targets if sc.t_step <= 0.0 and path is None else sc.initial_outputs
         ctl.set_gains(*follower.gains(sp0[1]))
+    if path is not None and path.ref_ff > 0.0:
+        ka, kv = sched.reference_gains(follower.wind_f, sc.initial_outputs[1])
+        ctl.set_reference_feedforward(path.ref_ff * ka, path.ref_ff * kv)
+    sp_path, alt_speed, rates = None, 0.0, None
     # the anemometer feed-forward a design asks for (CTL_WIND_FF; 0: off)
     wind_ff = float(designs[0].extra.get("wind_ff", 0.0))
     layered = len(sched.layers) > 1
@@ -276,7 +345,15 @@ def closed_loop_nonlinear(
             sc.wind_step if sc.t_disturbance is not None and tk >= sc.t_disturbance - 1e-9 else 0.0
         )
         sp = target if tk >= sc.t_step - 1e-9 else y_init
-        stepped = layered and k > 0 and sp[1] != sps[k - 1, 1]
+        if path is not None:  # the firmware's ramps toward it (its schedule at 1 Hz only)
+            if sp_path is None:
+                sp_path = [float(v) for v in y_init]
+            rates, alt_speed = path.step(sp_path, alt_speed, sp, -x[ZD], dt)
+            sp = np.array(sp_path)
+            if path.ref_ff > 0.0:  # a ramp is the feed-forward's (firmware.controller)
+                for i, rate in enumerate(rates):
+                    ctl.hold_integral(i, rate != 0.0)
+        stepped = path is None and layered and k > 0 and sp[1] != sps[k - 1, 1]
         if len(designs) > 1 and (k % every == 0 and k > 0 or stepped):
             # a 2-D schedule takes the gains of a new pitch set-point at once (the firmware
             # ramps its set-point at CTL_ATT_RAMP, which its 1 Hz schedule follows);
@@ -286,14 +363,17 @@ def closed_loop_nonlinear(
             else:
                 gains = follower.gains(sp[1])
             ctl.set_gains(*gains)
+            if path is not None and path.ref_ff > 0.0:
+                ka, kv = sched.reference_gains(follower.wind_f, sp[1])
+                ctl.set_reference_feedforward(path.ref_ff * ka, path.ref_ff * kv)
             if wind_ff > 0:
                 slope = sched.x0_slope(follower.wind_f, sp[1])
                 ctl.set_feedforward(wind_feedforward_gain(gains[0], slope, wind_ff))
         if wind_ff > 0:  # the anemometer (noise-free here) low-passed as the firmware does
             wind_lp += a_ff * (wind[WIND_MEAN] - wind_lp)
-            u = ctl.step(x, sp, wind_lp - follower.wind_f).astype(np.float64)
+            u = ctl.step(x, sp, wind_lp - follower.wind_f, rates).astype(np.float64)
         else:
-            u = ctl.step(x, sp).astype(np.float64)
+            u = ctl.step(x, sp, 0.0, rates).astype(np.float64)
         body_loads(x, wind, prm, loads, tension, length)
         h, th, ph = -x[ZD], x[THETA], x[PHI]
         ys[k, 0], ys[k, 1], ys[k, 2] = h, th, ph

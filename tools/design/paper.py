@@ -102,12 +102,15 @@ def run_wind(
     vehicle: Vehicle | None = None,
     scenario: StepScenario | None = None,
     keep_series: bool = False,
+    setpoint_path=None,
 ) -> dict:
-    """Both runs of the paper's test at one wind speed; metrics, verdict, explanation."""
+    """Both runs of the paper's test at one wind speed; metrics, verdict, explanation.
+    ``setpoint_path`` (:class:`tools.design.nonlinear_check.SetpointPath`): the nonlinear
+    run flies the steps through the firmware's set-point path (None: steps)."""
     veh = vehicle or load_vehicle()
     sc = scenario or StepScenario(wind_speed=wind)
     start = trim(veh, wind, sc.altitude, sc.pitch)
-    nl = closed_loop_nonlinear(schedule, sc, start=start, vehicle=veh)
+    nl = closed_loop_nonlinear(schedule, sc, start=start, vehicle=veh, setpoint_path=setpoint_path)
     # the linear model: the schedule point at this wind (or the nearest one)
     d = min(schedule, key=lambda x: abs(x.wind_speed - wind))
     lin = closed_loop_linear(d, sc, start=start, vehicle=veh)
@@ -133,7 +136,8 @@ def run_wind(
     rec = nl["metrics"]["recovery"]
     if len(schedule) > 1 and not all(v <= TARGETS["recovery_s"] for v in rec.values()):
         # diagnosis: the same test with the gains held at this wind's own design
-        fixed = closed_loop_nonlinear(d, sc, start=start, vehicle=veh)["metrics"]
+        fixed = closed_loop_nonlinear(d, sc, start=start, vehicle=veh,
+                                      setpoint_path=setpoint_path)["metrics"]  # fmt: skip
         out["fixed_gain_recovery_s"] = fixed["recovery"]
     if fails:
         out["why"] = explain(out, start, d, veh)
