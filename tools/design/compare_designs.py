@@ -41,8 +41,10 @@ from firmware.parameters import write_parm
 from plant_sim.vehicle import load_vehicle
 from tools.cli_args import positive_float
 from tools.design.control_design import DesignError
+from tools.design.design_cli import alt_acc
 from tools.design.envelope_design import (
     DESIGNS,
+    SPLIT_ALT_ACC,
     build_envelope_schedule,
     flight_settings,
     schedule_decays,
@@ -93,24 +95,24 @@ def schedules(design: str, vehicle, winds) -> tuple[list, list]:
     return s, s
 
 
-def gains_file(designs, path: Path, title: str) -> Path:
+def gains_file(designs, path: Path, title: str, alt_accel: float = SPLIT_ALT_ACC) -> Path:
     """The firmware's parameter file of a schedule (roll enabled: a point without roll has
     a zero roll column)."""
     params = schedule_params(designs)
     params["CTL_ENABLE_ROLL"] = 1.0
     # the anemometer feed-forward the design was made for (0: off, the law unchanged)
     params["CTL_WIND_FF"] = float(designs[0].extra.get("wind_ff", 0.0))
-    params.update(flight_settings(designs[0]))  # and the rest it is flown with
+    params.update(flight_settings(designs[0], alt_accel))  # and the rest it is flown with
     write_parm(path, params, title)
     return path
 
 
 def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, out: Path,
-               setpoint_path: str = "step") -> dict:  # fmt: skip
+               setpoint_path: str = "step", alt_accel: float = SPLIT_ALT_ACC) -> dict:  # fmt: skip
     t0 = time.perf_counter()
     step_s, flight_s = schedules(design, vehicle, winds)
     # "firmware": the steps flown through the set-point path the design is flown with
-    path = (SetpointPath.from_params(flight_settings(step_s[0]))
+    path = (SetpointPath.from_params(flight_settings(step_s[0], alt_accel))
             if setpoint_path == "firmware" else None)  # fmt: skip
     res = {"design": design, "points": [], "step": [], "turbulence": []}
     # per wind: the slowest decay over the schedule's points there (every pitch layer and
@@ -139,7 +141,7 @@ def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, o
 
         ddir = out / design
         ddir.mkdir(parents=True, exist_ok=True)
-        g = gains_file(flight_s, ddir / "gains.parm", f"lta compare-designs: {design}")
+        g = gains_file(flight_s, ddir / "gains.parm", f"lta compare-designs: {design}", alt_accel)
         for seed in seeds:
             sdir = ddir / f"seed_{seed}"
             rows = run_sweep(turb_winds, scale, minutes, seed, sdir, str(g))
@@ -310,7 +312,7 @@ def run(args) -> int:
     for d in args.designs:
         try:
             res = run_design(d, vehicle, winds, turb_winds, args.turb_minutes, args.seeds,
-                             args.scale, out, args.setpoint_path)  # fmt: skip
+                             args.scale, out, args.setpoint_path, args.alt_acc)  # fmt: skip
         except DesignError as exc:  # a design this vehicle does not admit: said, not hidden
             failed[d] = str(exc)
             _stderr(f"compare: {d}: no design on this vehicle: {exc}")
@@ -384,6 +386,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="step: the set-points step (the paper's test); firmware: the steps "
                         "flown through the firmware's ramps, acceleration limit and "
                         "reference feed-forward the design is flown with")  # fmt: skip
+    p.add_argument("--alt-acc", type=alt_acc, default=SPLIT_ALT_ACC,
+                   help="the split designs' CTL_ALT_ACC, m/s^2 (default %(default)g)")  # fmt: skip
     p.set_defaults(func=run)
     return p
 

@@ -44,7 +44,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from firmware.parameters import read_parm, write_parm
+from firmware.parameters import BY_NAME, read_parm, write_parm
 from plant_sim.errors import TrimError
 from plant_sim.force_ratio import DEFAULT_VEHICLE, GAS_DENSITIES, case_from_file
 from plant_sim.trim import trim
@@ -55,6 +55,7 @@ from tools.design.control_design import Design, DesignError, design, simulate_li
 from tools.design.envelope_design import (
     DESIGNS,
     OUTPUTS3,
+    SPLIT_ALT_ACC,
     build_envelope_schedule,
     flight_settings,
 )
@@ -358,6 +359,17 @@ def transition_speeds(vehicle: Vehicle, vehicle_path, pitch_deg: float) -> dict:
         return {}
 
 
+def alt_acc(text: str) -> float:
+    """CTL_ALT_ACC's value (argparse type): within the firmware's range for it."""
+    value = nonnegative_float(text)
+    d = BY_NAME["CTL_ALT_ACC"]
+    if not d.minimum <= value <= d.maximum:
+        raise argparse.ArgumentTypeError(
+            f"expected {d.minimum:g}..{d.maximum:g} m/s^2 (CTL_ALT_ACC's range), got {text!r}"
+        )
+    return value
+
+
 def _design_tuning(args, outputs, tuned_table) -> tuple[list, list, str]:
     """eps, p and where they came from: the command line (a missing one from the table),
     else the table (``--tuning FILE`` or the committed one), else the core's defaults."""
@@ -630,7 +642,7 @@ def run(args) -> int:
     # at some winds only: the zero columns there say so)
     designs = schedule if args.schedule else [d]
     params["CTL_ENABLE_ROLL"] = 1.0 if any("roll" in x.output_names for x in designs) else 0.0
-    params.update(flight_settings(d))  # the feed-forwards and shaping it is flown with
+    params.update(flight_settings(d, args.alt_acc))  # the feed-forwards and shaping
     write_parm(
         out / "gains.parm",
         params,
@@ -800,6 +812,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="use the (eps, p) of an earlier --tune run (its tuning.json)",
     )
     p.add_argument("--workers", type=positive_int, default=None, help="processes for --tune")
+    p.add_argument("--alt-acc", type=alt_acc, default=SPLIT_ALT_ACC,
+                   help="the split designs' altitude set-point acceleration limit "
+                        "(CTL_ALT_ACC), m/s^2 (0: none; default %(default)g)")  # fmt: skip
     p.add_argument("--dt", type=positive_float, default=0.01, help="loop period, s")
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
     p.add_argument("--out", type=Path, required=True, help="output directory")

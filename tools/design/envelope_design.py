@@ -373,19 +373,20 @@ def build_envelope_schedule(
 SPLIT_ALT_ACC = 0.03
 
 
-def flight_settings(d: Design) -> dict[str, float]:
+def flight_settings(d: Design, alt_accel: float = SPLIT_ALT_ACC) -> dict[str, float]:
     """The firmware parameters a design is flown with beside its gains: the anemometer
     feed-forward it was made for (``lqi-split-ff``, CTL_WIND_FF), and for the split designs
     (whose Kp already holds the step's reference, Kx Nx + Nu) the ramp's rate fed forward
     on top (CTL_REF_FF: the rehearsals' 10 m climbs settle in 28-29 s instead of 50-51 s,
-    ``tools/experiments/results/hil/``) and the climb eased in and out (CTL_ALT_ACC,
-    :data:`SPLIT_ALT_ACC`)."""
+    ``tools/experiments/results/hil/``) and the climb eased in and out (CTL_ALT_ACC
+    ``alt_accel``, m/s^2, default :data:`SPLIT_ALT_ACC`; a vehicle's own is
+    ``lta design --alt-acc``)."""
     out = {}
     if d.extra.get("wind_ff"):
         out["CTL_WIND_FF"] = float(d.extra["wind_ff"])
     if str(d.extra.get("design", "")).startswith("lqi-split"):
         out["CTL_REF_FF"] = 1.0
-        out["CTL_ALT_ACC"] = SPLIT_ALT_ACC
+        out["CTL_ALT_ACC"] = float(alt_accel)
     return out
 
 

@@ -45,10 +45,16 @@ def change(mult) -> float:
     return float(sum(abs(math.log(m)) for m in mult))
 
 
-def evaluate(vehicle, wind: float, mult) -> dict:
+def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step") -> dict:
     """One candidate at one wind: its design's step test (settling, overshoot, recovery
-    per output, the verdict and the failures)."""
-    from tools.design.envelope_design import build_envelope_schedule, split_tuning
+    per output, the verdict and the failures); ``setpoint_path`` "firmware": the steps
+    flown through the set-point path the design is flown with."""
+    from tools.design.envelope_design import (
+        build_envelope_schedule,
+        flight_settings,
+        split_tuning,
+    )
+    from tools.design.nonlinear_check import SetpointPath
     from tools.design.paper import run_wind
 
     base = split_tuning(wind)
@@ -58,7 +64,8 @@ def evaluate(vehicle, wind: float, mult) -> dict:
     imax["pitch"] *= fp
     s = build_envelope_schedule(vehicle, [wind], "lqi-split", alpha=base["alpha"] * fa,
                                 integral_max=imax)  # fmt: skip
-    r = run_wind(wind, s, vehicle)
+    path = SetpointPath.from_params(flight_settings(s[0])) if setpoint_path == "firmware" else None
+    r = run_wind(wind, s, vehicle, setpoint_path=path)
     m = r["nonlinear"]
     return {
         "wind_mps": wind, "alpha_x": fa, "alt_int_x": fz, "pitch_int_x": fp,
@@ -70,7 +77,7 @@ def evaluate(vehicle, wind: float, mult) -> dict:
     }  # fmt: skip
 
 
-def search(vehicle, winds, grid, progress=None) -> dict[float, dict]:
+def search(vehicle, winds, grid, progress=None, setpoint_path: str = "step") -> dict[float, dict]:
     """Every candidate of ``grid`` at every wind; per wind the rows and the pick."""
     out = {}
     n = len(grid) * len(winds)
@@ -78,7 +85,7 @@ def search(vehicle, winds, grid, progress=None) -> dict[float, dict]:
     for w in winds:
         rows = []
         for mult in grid:
-            rows.append(evaluate(vehicle, float(w), mult))
+            rows.append(evaluate(vehicle, float(w), mult, setpoint_path))
             k += 1
             if progress:
                 progress(k, n, rows[-1])
@@ -119,7 +126,7 @@ def run(args) -> int:
               f"{'PASS' if r['pass'] else 'FAIL'} ({time.perf_counter() - t0:.0f} s)",
               file=sys.stderr, flush=True)  # fmt: skip
 
-    result = search(vehicle, winds, grid, progress)
+    result = search(vehicle, winds, grid, progress, args.setpoint_path)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     text = "# lta tune-split\n\n" + format_table(result)
@@ -147,6 +154,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--pitch-int", type=positive_float, nargs="+", default=list(MULTIPLIERS),
                    help="pitch integral scale multipliers (larger: weaker)")  # fmt: skip
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
+    p.add_argument("--setpoint-path", choices=("step", "firmware"), default="step",
+                   help="step: the set-points step (lta paper's test); firmware: through "
+                        "the firmware's ramps and reference feed-forward")  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.set_defaults(func=run)
     return p
