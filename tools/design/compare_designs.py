@@ -47,6 +47,7 @@ from tools.design.envelope_design import (
     SPLIT_ALT_ACC,
     build_envelope_schedule,
     flight_settings,
+    load_split_tuning,
     schedule_decays,
 )
 from tools.design.nonlinear_check import SetpointPath
@@ -84,14 +85,16 @@ def check_winds(winds, what: str) -> list[float]:
     return sorted(set(float(w) for w in winds))
 
 
-def schedules(design: str, vehicle, winds) -> tuple[list, list]:
-    """(step-test schedule, flight schedule) of a design."""
+def schedules(design: str, vehicle, winds, split_table=None) -> tuple[list, list]:
+    """(step-test schedule, flight schedule) of a design (``split_table``: the split
+    designs' tuning, None: bat35's)."""
     if design == "paper":
         step = build_envelope_schedule(vehicle, winds, "paper", DESIGN_ALTITUDE, DESIGN_PITCH,
                                        outputs=("altitude", "pitch"))  # fmt: skip
         flight = build_envelope_schedule(vehicle, winds, "paper", DESIGN_ALTITUDE, DESIGN_PITCH)
         return step, flight
-    s = build_envelope_schedule(vehicle, winds, design, DESIGN_ALTITUDE, DESIGN_PITCH)
+    kw = {"split_table": split_table} if design.startswith("lqi-split") and split_table else {}
+    s = build_envelope_schedule(vehicle, winds, design, DESIGN_ALTITUDE, DESIGN_PITCH, **kw)
     return s, s
 
 
@@ -108,9 +111,10 @@ def gains_file(designs, path: Path, title: str, alt_accel: float = SPLIT_ALT_ACC
 
 
 def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, out: Path,
-               setpoint_path: str = "step", alt_accel: float = SPLIT_ALT_ACC) -> dict:  # fmt: skip
+               setpoint_path: str = "step", alt_accel: float = SPLIT_ALT_ACC,
+               split_table=None) -> dict:  # fmt: skip
     t0 = time.perf_counter()
-    step_s, flight_s = schedules(design, vehicle, winds)
+    step_s, flight_s = schedules(design, vehicle, winds, split_table)
     # "firmware": the steps flown through the set-point path the design is flown with
     path = (SetpointPath.from_params(flight_settings(step_s[0], alt_accel))
             if setpoint_path == "firmware" else None)  # fmt: skip
@@ -306,13 +310,15 @@ def run(args) -> int:
     if missing:
         raise DesignError(f"--turb-winds {missing[0]:g} m/s is not among --winds")
     vehicle = load_vehicle(args.vehicle)
+    split_table = load_split_tuning(args.split_tuning) if args.split_tuning else None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results, failed = [], {}
     for d in args.designs:
         try:
             res = run_design(d, vehicle, winds, turb_winds, args.turb_minutes, args.seeds,
-                             args.scale, out, args.setpoint_path, args.alt_acc)  # fmt: skip
+                             args.scale, out, args.setpoint_path, args.alt_acc,
+                             split_table)  # fmt: skip
         except DesignError as exc:  # a design this vehicle does not admit: said, not hidden
             failed[d] = str(exc)
             _stderr(f"compare: {d}: no design on this vehicle: {exc}")
@@ -388,6 +394,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "reference feed-forward the design is flown with")  # fmt: skip
     p.add_argument("--alt-acc", type=alt_acc, default=SPLIT_ALT_ACC,
                    help="the split designs' CTL_ALT_ACC, m/s^2 (default %(default)g)")  # fmt: skip
+    p.add_argument("--split-tuning", default=None, metavar="FILE",
+                   help="the split designs' tuning per wind, a TOML file (default: bat35's "
+                        "SPLIT_TUNING)")  # fmt: skip
     p.set_defaults(func=run)
     return p
 

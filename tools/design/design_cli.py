@@ -58,6 +58,7 @@ from tools.design.envelope_design import (
     SPLIT_ALT_ACC,
     build_envelope_schedule,
     flight_settings,
+    load_split_tuning,
 )
 from tools.design.linearise import (
     OUTPUT_NAMES,
@@ -615,9 +616,12 @@ def run(args) -> int:
     try:
         if args.design != "paper":
             # the whole-envelope LQ servo (tools/design/envelope_design.py); roll at every point
+            split = {}
+            if args.split_tuning and args.design.startswith("lqi-split"):
+                split = {"split_table": load_split_tuning(args.split_tuning)}
             schedule = build_envelope_schedule(
                 vehicle, sched_winds, args.design, args.altitude, pitch,
-                outputs=args.outputs or OUTPUTS3, dt=args.dt,
+                outputs=args.outputs or OUTPUTS3, dt=args.dt, **split,
             )  # fmt: skip
             d = min(schedule, key=lambda x: abs(x.wind_speed - args.wind))
             outputs = d.output_names
@@ -815,6 +819,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--alt-acc", type=alt_acc, default=SPLIT_ALT_ACC,
                    help="the split designs' altitude set-point acceleration limit "
                         "(CTL_ALT_ACC), m/s^2 (0: none; default %(default)g)")  # fmt: skip
+    p.add_argument("--split-tuning", default=None, metavar="FILE",
+                   help="the split designs' tuning per wind (a TOML file of [[point]] wind, "
+                        "alpha, altitude_integral, pitch_integral; default: bat35's)")  # fmt: skip
     p.add_argument("--dt", type=positive_float, default=0.01, help="loop period, s")
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
     p.add_argument("--out", type=Path, required=True, help="output directory")

@@ -316,6 +316,9 @@ __all__ = [
     "lqi_gain",
     "steady_state_map",
     "tension_matrix",
+    "flight_settings",
+    "load_split_tuning",
+    "split_tuning",
 ]
 
 
@@ -515,11 +518,12 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
 
     log = logging.getLogger("schedule")
     roll_out_from = float(kw.pop("roll_out_from", ROLL_OUT_FROM))
+    table = kw.pop("split_table", None)  # a vehicle's own SPLIT_TUNING (None: bat35's)
     grid = {}
     winds = [float(w) for w in winds]
     for iw, w in enumerate(winds):
         args = dict(point_tuning(float(w)))
-        args.update(split_tuning(float(w)))
+        args.update(split_tuning(float(w), table))
         if design == "lqi-split-ff":
             args["wind_ff"] = WIND_FF
             args["tension_dev"] = SPLIT_TENSION_DEV
@@ -590,10 +594,57 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
     return [grid[(pd, w)] for pd in SPLIT_PITCHES for w in winds]
 
 
-def split_tuning(wind: float) -> dict:
+def split_tuning(wind: float, table: dict | None = None) -> dict:
     """The split design's numbers at one wind (m/s), over :func:`point_tuning`'s: the
-    longitudinal alpha and the integral weights of :data:`SPLIT_TUNING`."""
-    return point_tuning(wind, SPLIT_TUNING)
+    longitudinal alpha and the integral weights of ``table`` (default
+    :data:`SPLIT_TUNING`, bat35's; another vehicle's from :func:`load_split_tuning`)."""
+    return point_tuning(wind, SPLIT_TUNING if table is None else table)
+
+
+#: The keys of a split tuning file's ``[[point]]`` (after ``wind``), in the table's order.
+SPLIT_TUNING_KEYS = ("alpha", "altitude_integral", "pitch_integral")
+
+
+def load_split_tuning(path) -> dict[float, tuple[float, float, float]]:
+    """A vehicle's own :data:`SPLIT_TUNING` from a TOML file, one ``[[point]]`` per wind::
+
+        [[point]]
+        wind = 17.5               # m/s
+        alpha = 0.117             # 1/s, the longitudinal prescribed decay
+        altitude_integral = 0.35  # scale of the altitude integral limit (larger: weaker)
+        pitch_integral = 0.4      # the same for pitch
+
+    Raises
+    ------
+    DesignError
+        The file unreadable, or a point without one of these numbers, one not > 0, or a
+        wind given twice (the message names the file, the point and what was expected).
+    """
+    import tomllib
+    from pathlib import Path
+
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise DesignError(f"{path}: not a readable TOML split tuning file ({exc})") from None
+    points = data.get("point")
+    if not isinstance(points, list) or not points:
+        raise DesignError(
+            f"{path}: expected [[point]] tables (wind, {', '.join(SPLIT_TUNING_KEYS)})"
+        )
+    table = {}
+    for i, pt in enumerate(points, 1):
+        row = []
+        for key in ("wind", *SPLIT_TUNING_KEYS):
+            v = pt.get(key) if isinstance(pt, dict) else None
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (
+                    math.isfinite(v) and v > 0):  # fmt: skip
+                raise DesignError(f"{path}: point {i}: {key} = {v!r}, expected a number > 0")
+            row.append(float(v))
+        if row[0] in table:
+            raise DesignError(f"{path}: point {i}: wind {row[0]:g} m/s given twice")
+        table[row[0]] = tuple(row[1:])
+    return dict(sorted(table.items()))
 
 
 def point_tuning(wind: float, table: dict | None = None) -> dict:

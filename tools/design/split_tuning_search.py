@@ -45,10 +45,12 @@ def change(mult) -> float:
     return float(sum(abs(math.log(m)) for m in mult))
 
 
-def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step") -> dict:
+def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step",
+             alt_accel: float | None = None, split_table=None) -> dict:  # fmt: skip
     """One candidate at one wind: its design's step test (settling, overshoot, recovery
     per output, the verdict and the failures); ``setpoint_path`` "firmware": the steps
-    flown through the set-point path the design is flown with."""
+    flown through the set-point path the design is flown with (its CTL_ALT_ACC
+    ``alt_accel``, None: the split designs' default)."""
     from tools.design.envelope_design import (
         build_envelope_schedule,
         flight_settings,
@@ -57,14 +59,16 @@ def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step") -> dict:
     from tools.design.nonlinear_check import SetpointPath
     from tools.design.paper import run_wind
 
-    base = split_tuning(wind)
+    base = split_tuning(wind, split_table)  # the multipliers' row (None: bat35's table)
     fa, fz, fp = mult
     imax = dict(base["integral_max"])
     imax["altitude"] *= fz
     imax["pitch"] *= fp
     s = build_envelope_schedule(vehicle, [wind], "lqi-split", alpha=base["alpha"] * fa,
-                                integral_max=imax)  # fmt: skip
-    path = SetpointPath.from_params(flight_settings(s[0])) if setpoint_path == "firmware" else None
+                                integral_max=imax, split_table=split_table)  # fmt: skip
+    acc = {} if alt_accel is None else {"alt_accel": alt_accel}
+    path = (SetpointPath.from_params(flight_settings(s[0], **acc))
+            if setpoint_path == "firmware" else None)  # fmt: skip
     r = run_wind(wind, s, vehicle, setpoint_path=path)
     m = r["nonlinear"]
     return {
@@ -77,7 +81,8 @@ def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step") -> dict:
     }  # fmt: skip
 
 
-def search(vehicle, winds, grid, progress=None, setpoint_path: str = "step") -> dict[float, dict]:
+def search(vehicle, winds, grid, progress=None, setpoint_path: str = "step",
+           alt_accel: float | None = None, split_table=None) -> dict[float, dict]:  # fmt: skip
     """Every candidate of ``grid`` at every wind; per wind the rows and the pick."""
     out = {}
     n = len(grid) * len(winds)
@@ -85,7 +90,7 @@ def search(vehicle, winds, grid, progress=None, setpoint_path: str = "step") -> 
     for w in winds:
         rows = []
         for mult in grid:
-            rows.append(evaluate(vehicle, float(w), mult, setpoint_path))
+            rows.append(evaluate(vehicle, float(w), mult, setpoint_path, alt_accel, split_table))
             k += 1
             if progress:
                 progress(k, n, rows[-1])
@@ -126,7 +131,10 @@ def run(args) -> int:
               f"{'PASS' if r['pass'] else 'FAIL'} ({time.perf_counter() - t0:.0f} s)",
               file=sys.stderr, flush=True)  # fmt: skip
 
-    result = search(vehicle, winds, grid, progress, args.setpoint_path)
+    from tools.design.envelope_design import load_split_tuning
+
+    table = load_split_tuning(args.split_tuning) if args.split_tuning else None
+    result = search(vehicle, winds, grid, progress, args.setpoint_path, args.alt_acc, table)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     text = "# lta tune-split\n\n" + format_table(result)
@@ -143,6 +151,8 @@ def run(args) -> int:
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
+    from tools.design.design_cli import alt_acc
+
     p = subparsers.add_parser("tune-split", help="the lqi-split tuning search (step test)",
                               description=__doc__.splitlines()[0])  # fmt: skip
     p.add_argument("--winds", type=positive_float, nargs="+", required=True,
@@ -157,6 +167,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--setpoint-path", choices=("step", "firmware"), default="step",
                    help="step: the set-points step (lta paper's test); firmware: through "
                         "the firmware's ramps and reference feed-forward")  # fmt: skip
+    p.add_argument("--alt-acc", type=alt_acc, default=None,
+                   help="with --setpoint-path firmware: CTL_ALT_ACC, m/s^2 (default: the "
+                        "split designs')")  # fmt: skip
+    p.add_argument("--split-tuning", default=None, metavar="FILE",
+                   help="the table the multipliers apply to (a TOML file; default: bat35's "
+                        "SPLIT_TUNING)")  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.set_defaults(func=run)
     return p
