@@ -591,7 +591,7 @@ class FlightController:
         0: untouched), the controller told what is sent (its anti-windup sees it)."""
         if not self.p["TG_ENABLE"]:
             return u
-        sent = self.governor.step(u, self.tensions, self.commands)
+        sent = self.governor.step(u, self.tensions, self.commands, self.wind_f)
         if self.p["TG_HANDBACK"]:
             hand_back(self.ctl, u, sent)
         return sent

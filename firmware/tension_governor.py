@@ -20,14 +20,14 @@ One step, per line i, with T the measured tension, u the controller's command::
 
     T_f   <- T_f + a (T - T_f),  a = dt / (tau + dt)        load-cell low-pass (tau >= 0)
     T_m   <- T_m + b (T - T_m),  b = dt / (tau_m + dt)      the line's slow mean
-    T_floor = max(T_min, f T_m)                              floor under the mean
+    T_floor = max(T_min, f(V) T_m)                           floor under the mean
     cap    = max(g (T_f - T_floor), -v_in)                   tension-margin speed cap
     w      = u_prev + clip(cap - u_prev, -r dt, +r dt)       the cap, rate-limited
     u_gov  = u                  if u <= cap                  (inactive: bit-identical)
              min(u, w)          otherwise                    (never pays out more than u)
     u_gov  = clip(u_gov, -v_max, v_max)
 
-``u_prev`` is the command sent the period before. The floor is a share f of the line's
+``u_prev`` is the command sent the period before. The floor is a share f(V) of the line's
 own slow mean (30 s), never below T_min: a fixed floor above a line's trim tension (318 N
 on the aft lines at 4 m/s, 1718 N at 25 m/s) reels the line in against the controller and
 moves the trim (flown with a fixed 400 N: 8 m RMS altitude and 8 deg RMS pitch error at
@@ -38,6 +38,21 @@ with the default g = 1 (m/s)/kN), so a line with margin is not touched; below th
 the cap is negative: the line is reeled in at g (T_floor - T), at most ``v_in``. The cap
 is approached at its own rate ``r`` (TG_ACC), so a tension spike does not make the
 command jump.
+
+The share may be scheduled on the firmware's mean wind V (the anemometer low-passed, the
+wind its gain schedule and its pitch ceiling use), as the pitch ceiling is (``ENV_PITCH_HW``,
+``ENV_HW_FROM``, ``ENV_HW_FULL``)::
+
+    f(V) = TG_FRAC                                          V <= TG_HW_FROM (or no reading)
+           TG_FRAC + (TG_FRAC_HW - TG_FRAC) s,              s = (V - TG_HW_FROM) /
+                                                                (TG_HW_FULL - TG_HW_FROM)
+           TG_FRAC_HW                                       V >= TG_HW_FULL
+
+A negative TG_FRAC_HW (the default, -1) is "the same as TG_FRAC": no schedule, the floor
+bit for bit the unscheduled one. Why: in Dryden scale-1 turbulence a firmer floor (0.8)
+keeps the lines taut at 4-22.5 m/s where 0.5 lets them go slack 1-3 % of the time, but at
+25 m/s it gives the shroud away in altitude until it rolls over, where 0.5 holds it
+(``tools/experiments/results/turbulence/envelope/README.md``).
 
 This is a control-barrier / speed-and-separation idea rather than a reference governor in
 Gilbert and Kolmanovsky's sense: a reference governor scales the set-point change so that
@@ -60,6 +75,12 @@ PARAMETERS = (
     ("TG_TENS_MIN", 100.0, 0.0, 10000.0, "N", "lowest tension floor the governor holds",
      False),
     ("TG_FRAC", 0.5, 0.0, 0.95, "", "floor as a share of the line's own slow mean tension",
+     False),
+    ("TG_FRAC_HW", -1.0, -1.0, 0.95, "",
+     "floor share at high wind (TG_HW_FULL on); < 0: as TG_FRAC", False),
+    ("TG_HW_FROM", 20.0, 0.0, 40.0, "m/s", "wind above which the floor share moves to TG_FRAC_HW",
+     False),
+    ("TG_HW_FULL", 24.0, 0.1, 40.0, "m/s", "wind from which the floor share is TG_FRAC_HW",
      False),
     ("TG_MEAN_TC", 30.0, 1.0, 600.0, "s", "time constant of that slow mean", False),
     ("TG_GAIN", 1.0, 0.01, 100.0, "m/s/kN", "payout speed allowed per kN above the floor",
@@ -94,7 +115,14 @@ class TensionGovernor:
         tau, time constant of the load-cell low-pass, s (>= 0; 0: none). Default 0.
     floor_frac : float, optional
         f, the floor as a share of the slow mean tension (0 <= f < 1; 0: the floor is
-        T_min). Default 0.
+        T_min). Default 0. With ``floor_frac_hw`` it is the share at low wind.
+    floor_frac_hw : float or None, optional
+        The share at high wind (0 <= f < 1), reached at ``hw_full`` m/s of the wind given
+        to :meth:`step`; None (the default): no schedule, ``floor_frac`` at every wind.
+    hw_from, hw_full : float, optional
+        The winds (m/s, >= 0) between which the share moves linearly from ``floor_frac`` to
+        ``floor_frac_hw``, held outside; ``hw_full <= hw_from`` is a step at ``hw_full``.
+        Default 20 and 24.
     mean_tc : float, optional
         tau_m, time constant of the slow mean, s (> 0). Default 30.
     pair : tuple of two ints, optional
@@ -121,13 +149,17 @@ class TensionGovernor:
     def __init__(self, dt: float, tension_min: float, gain: float, reel_in_max: float,
                  accel: float, speed_limit: float, *, tension_tc: float = 0.0,
                  floor_frac: float = 0.0, mean_tc: float = 30.0, pair=None, n: int = 3,
-                 dtype=np.float32):  # fmt: skip
+                 floor_frac_hw: float | None = None, hw_from: float = 20.0,
+                 hw_full: float = 24.0, dtype=np.float32):  # fmt: skip
         checks = (
             ("dt", dt, dt > 0), ("tension_min", tension_min, tension_min >= 0),
             ("gain", gain, gain > 0), ("reel_in_max", reel_in_max, reel_in_max >= 0),
             ("accel", accel, accel > 0), ("speed_limit", speed_limit, speed_limit > 0),
             ("tension_tc", tension_tc, tension_tc >= 0),
             ("floor_frac", floor_frac, 0 <= floor_frac < 1), ("mean_tc", mean_tc, mean_tc > 0),
+            ("floor_frac_hw", 0.0 if floor_frac_hw is None else floor_frac_hw,
+             floor_frac_hw is None or 0 <= floor_frac_hw < 1),
+            ("hw_from", hw_from, hw_from >= 0), ("hw_full", hw_full, hw_full >= 0),
         )  # fmt: skip
         for name, value, ok in checks:
             if not (np.isfinite(value) and ok):
@@ -142,7 +174,11 @@ class TensionGovernor:
         self.max_delta = f(accel * dt)
         self.speed_limit = f(speed_limit)
         self.alpha = f(dt / (tension_tc + dt))
-        self.floor_frac = f(floor_frac)
+        self.floor_frac = f(floor_frac)  # the share in force (the low-wind one until a wind)
+        self.frac_lo = float(floor_frac)
+        self.frac_hw = None if floor_frac_hw is None else float(floor_frac_hw)
+        self.hw_from, self.hw_full = float(hw_from), float(hw_full)
+        self._frac_wind = None  # the wind the share in force was computed at
         self.beta = f(dt / (mean_tc + dt))
         self.pair = None if pair is None else (int(pair[0]), int(pair[1]))
         self.reset()
@@ -150,10 +186,24 @@ class TensionGovernor:
     @classmethod
     def from_params(cls, p, dt: float, dtype=np.float32) -> TensionGovernor:
         """The governor of a parameter store (``TG_*``, ``WNCH_SPD_MAX``)."""
+        hw = p["TG_FRAC_HW"]
         return cls(dt, p["TG_TENS_MIN"], p["TG_GAIN"], p["TG_SPD_IN"], p["TG_ACC"],
                    p["WNCH_SPD_MAX"], tension_tc=p["TG_TENS_TC"], floor_frac=p["TG_FRAC"],
                    mean_tc=p["TG_MEAN_TC"], pair=(1, 2) if p["TG_AFT_PAIR"] else None,
-                   dtype=dtype)  # fmt: skip
+                   floor_frac_hw=None if hw < 0 else hw, hw_from=p["TG_HW_FROM"],
+                   hw_full=p["TG_HW_FULL"], dtype=dtype)  # fmt: skip
+
+    def frac_at(self, wind: float | None) -> float:
+        """The floor share f(V) at a mean wind (m/s; None: no reading yet, the low-wind
+        share), as a Python float (``floor_frac`` holds it in ``dtype``)."""
+        lo, hw = self.frac_lo, self.frac_hw
+        if hw is None or wind is None:
+            return lo
+        if wind >= self.hw_full:
+            return hw
+        if wind > self.hw_from:
+            return lo + (hw - lo) * (wind - self.hw_from) / (self.hw_full - self.hw_from)
+        return lo
 
     def reset(self) -> None:
         """Forget the filtered tensions (the next reading starts the filter)."""
@@ -163,7 +213,7 @@ class TensionGovernor:
         self.cap = np.full(self.n, np.inf, dtype=self.dtype)
         self.active = np.zeros(self.n, dtype=bool)
 
-    def step(self, u_ctl, tensions, u_prev) -> np.ndarray:
+    def step(self, u_ctl, tensions, u_prev, wind: float | None = None) -> np.ndarray:
         """One control period: the governed line speed commands (n,), m/s, in ``dtype``.
 
         Parameters
@@ -174,8 +224,14 @@ class TensionGovernor:
             Measured tensions, N; NaN (no reading yet) leaves that line ungoverned.
         u_prev : (n,) array_like
             The commands sent the period before, m/s.
+        wind : float or None, optional
+            The mean wind, m/s, for the floor share's schedule (None: no reading; ignored
+            without a schedule).
         """
         dt_ = self.dtype
+        if self.frac_hw is not None and wind != self._frac_wind:
+            self._frac_wind = wind
+            self.floor_frac = dt_.type(self.frac_at(wind))
         u = np.asarray(u_ctl, dtype=dt_).reshape(self.n)
         t = np.asarray(tensions, dtype=dt_).reshape(self.n)
         prev = np.asarray(u_prev, dtype=dt_).reshape(self.n)

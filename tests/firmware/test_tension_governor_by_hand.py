@@ -214,3 +214,117 @@ def test_integral_does_not_wind_up_against_the_governor():
     assert runs[False] == pytest.approx(10.0, rel=0.01)
     # settled: v = Ki xi = 0.1 xi per winch, Ki^+ (0 - v) summed = -xi: 1 - xi = 0
     assert runs[True] == pytest.approx(1.0, rel=0.02)
+
+
+# The floor share scheduled on the mean wind (TG_FRAC_HW, TG_HW_FROM, TG_HW_FULL), as the
+# pitch ceiling is (ENV_PITCH_HW, ENV_HW_FROM, ENV_HW_FULL).
+
+
+@pytest.mark.parametrize(
+    "wind, want",
+    [
+        (None, 0.8),  # no wind reading yet: the low-wind share
+        (0.0, 0.8),
+        (15.0, 0.8),
+        (21.0, 0.8),  # the breakpoint: still the low-wind share
+        (22.0, 0.7),  # a third of the way from 21 to 24 m/s: a third of the way to 0.5
+        (22.5, 0.65),  # half way
+        (23.25, 0.575),  # 0.8 - 0.3 x 2.25 / 3
+        (24.0, 0.5),  # the breakpoint: the high-wind share
+        (25.0, 0.5),  # held above it
+        (40.0, 0.5),
+    ],
+)
+def test_floor_share_by_wind_by_hand(wind, want):
+    g = gov(floor_frac=0.8, floor_frac_hw=0.5, hw_from=21.0, hw_full=24.0)
+    assert g.frac_at(wind) == pytest.approx(want, abs=1e-12)
+    g.step([0.0, 0.0, 0.0], [1000.0, 1000.0, 1000.0], [0.0, 0.0, 0.0], wind)
+    assert g.floor_frac == np.float32(want)
+    assert g.floor == pytest.approx(np.full(3, max(400.0, want * 1000.0)), rel=1e-6)
+
+
+def test_floor_share_rising_with_the_wind_and_a_step_when_the_winds_cross():
+    g = gov(floor_frac=0.5, floor_frac_hw=0.9, hw_from=10.0, hw_full=20.0)
+    assert [g.frac_at(w) for w in (5.0, 12.5, 15.0, 20.0)] == pytest.approx([0.5, 0.6, 0.7, 0.9])
+    # TG_HW_FULL <= TG_HW_FROM: a step at TG_HW_FULL (as the pitch ceiling), no division
+    step = gov(floor_frac=0.8, floor_frac_hw=0.5, hw_from=24.0, hw_full=20.0)
+    assert [step.frac_at(w) for w in (19.9, 20.0, 22.0, 30.0)] == [0.8, 0.5, 0.5, 0.5]
+    same = gov(floor_frac=0.8, floor_frac_hw=0.5, hw_from=22.0, hw_full=22.0)
+    assert [same.frac_at(w) for w in (21.99, 22.0)] == [0.8, 0.5]
+
+
+def test_floor_share_follows_the_wind_from_period_to_period():
+    tau_m = 0.99
+    g = gov(tension_min=0.0, floor_frac=0.8, floor_frac_hw=0.5, hw_from=21.0, hw_full=24.0,
+            mean_tc=tau_m)  # fmt: skip
+    t = [2000.0, 1000.0, 500.0]
+    for wind, frac in ((None, 0.8), (20.0, 0.8), (22.5, 0.65), (30.0, 0.5), (20.0, 0.8)):
+        g.step([0.0, 0.0, 0.0], t, [0.0, 0.0, 0.0], wind)
+        assert g.floor == pytest.approx(np.float32(frac) * np.array(t), rel=1e-6), wind
+
+
+def test_unscheduled_share_ignores_the_wind_bit_for_bit():
+    """Without TG_FRAC_HW (None, the default) the wind changes nothing; with TG_FRAC_HW
+    equal to TG_FRAC the scheduled path gives the same commands, bit for bit."""
+    rng = np.random.default_rng(5)
+    plain = gov(tension_tc=0.05, floor_frac=0.5)
+    windy = gov(tension_tc=0.05, floor_frac=0.5)
+    flat = gov(tension_tc=0.05, floor_frac=0.5, floor_frac_hw=0.5, hw_from=0.0, hw_full=0.1)
+    prev = np.zeros((3, 3), dtype=np.float32)
+    for k in range(3000):
+        u = rng.uniform(-1, 1, 3)
+        t = rng.uniform(0, 1500, 3)
+        wind = None if k < 10 else float(rng.uniform(0.0, 40.0))
+        outs = [plain.step(u, t, prev[0]), windy.step(u, t, prev[1], wind),
+                flat.step(u, t, prev[2], wind)]  # fmt: skip
+        assert np.array_equal(outs[0], outs[1]) and np.array_equal(outs[0], outs[2])
+        assert np.array_equal(plain.floor, flat.floor) and np.array_equal(plain.cap, flat.cap)
+        prev = np.array(outs)
+    assert windy.floor_frac == plain.floor_frac == np.float32(0.5)
+
+
+def test_default_parameters_leave_the_floor_unscheduled():
+    p = ParamStore()
+    assert p["TG_FRAC_HW"] < 0  # the sentinel: "the same as TG_FRAC"
+    g = TensionGovernor.from_params(p, DT)
+    assert g.frac_hw is None and g.frac_at(30.0) == p["TG_FRAC"]
+    assert p.set("TG_FRAC", 0.8) is None  # a firmer TG_FRAC alone is still flat
+    g = TensionGovernor.from_params(p, DT)
+    assert g.frac_hw is None and g.frac_at(25.0) == 0.8
+    assert p.set("TG_FRAC_HW", 0.5) is None and p.set("TG_HW_FROM", 21.0) is None
+    assert p.set("TG_HW_FULL", 24.0) is None
+    g = TensionGovernor.from_params(p, DT)
+    assert (g.frac_lo, g.frac_hw, g.hw_from, g.hw_full) == (0.8, 0.5, 21.0, 24.0)
+    assert g.frac_at(22.5) == pytest.approx(0.65)
+    assert p.set("TG_FRAC_HW", 0.0) is None  # 0 is a share (the floor T_min), not "off"
+    assert TensionGovernor.from_params(p, DT).frac_at(25.0) == 0.0
+
+
+@pytest.mark.parametrize(
+    "name, value, why",
+    [
+        ("TG_FRAC_HW", 0.96, "outside"),
+        ("TG_FRAC_HW", -1.5, "outside"),
+        ("TG_FRAC_HW", math.nan, "finite"),
+        ("TG_HW_FROM", -1.0, "outside"),
+        ("TG_HW_FROM", 41.0, "outside"),
+        ("TG_HW_FULL", 0.0, "outside"),
+        ("TG_HW_FULL", math.inf, "finite"),
+    ],
+)
+def test_schedule_parameters_rejected_by_name(name, value, why):
+    p = ParamStore()
+    before = p[name]
+    msg = p.set(name, value)
+    assert msg is not None and name in msg and why in msg
+    assert p[name] == before and p.rejected == 1
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [{"floor_frac_hw": 1.0}, {"floor_frac_hw": -0.1}, {"floor_frac_hw": math.nan},
+     {"hw_from": -1.0}, {"hw_full": math.nan}],
+)  # fmt: skip
+def test_bad_schedule_arguments_are_refused_by_name(kw):
+    with pytest.raises(ValueError, match=next(iter(kw))):
+        gov(floor_frac=0.5, **{"floor_frac_hw": 0.5, **kw})
