@@ -328,3 +328,17 @@ def test_schedule_parameters_rejected_by_name(name, value, why):
 def test_bad_schedule_arguments_are_refused_by_name(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
         gov(floor_frac=0.5, **{"floor_frac_hw": 0.5, **kw})
+
+
+def test_the_flown_schedule_layer_loads():
+    """``tg_sched.parm`` (the envelope's scheduled floor) through the parameter table: 0.8
+    up to 21 m/s, 0.5 from 24 m/s, the table's defaults the same winds."""
+    from pathlib import Path
+
+    p = ParamStore()
+    assert (p["TG_HW_FROM"], p["TG_HW_FULL"]) == (21.0, 24.0)
+    root = Path(__file__).resolve().parents[2]
+    p.load_parm(root / "tools/experiments/results/turbulence/tg_sched.parm")
+    g = TensionGovernor.from_params(p, DT)
+    assert [g.frac_at(w) for w in (None, 17.5, 21.0, 24.0, 25.0)] == [0.8, 0.8, 0.8, 0.5, 0.5]
+    assert g.frac_at(22.5) == pytest.approx(0.65)
