@@ -80,7 +80,7 @@ PARAMETERS = (
      "floor share at high wind (TG_HW_FULL on); < 0: as TG_FRAC", False),
     ("TG_HW_FROM", 21.0, 0.0, 40.0, "m/s", "wind above which the floor share moves to TG_FRAC_HW",
      False),
-    ("TG_HW_FULL", 24.0, 0.1, 40.0, "m/s", "wind from which the floor share is TG_FRAC_HW",
+    ("TG_HW_FULL", 25.0, 0.1, 40.0, "m/s", "wind from which the floor share is TG_FRAC_HW",
      False),
     ("TG_MEAN_TC", 30.0, 1.0, 600.0, "s", "time constant of that slow mean", False),
     ("TG_GAIN", 1.0, 0.01, 100.0, "m/s/kN", "payout speed allowed per kN above the floor",
@@ -122,7 +122,8 @@ class TensionGovernor:
     hw_from, hw_full : float, optional
         The winds (m/s, >= 0) between which the share moves linearly from ``floor_frac`` to
         ``floor_frac_hw``, held outside; ``hw_full <= hw_from`` is a step at ``hw_full``.
-        Default 21 and 24 (the schedule flown: ``TG_FRAC`` 0.8, ``TG_FRAC_HW`` 0.5).
+        Default 21 and 25 (the schedule kept in the envelope: ``TG_FRAC`` 0.8,
+        ``TG_FRAC_HW`` 0.5).
     mean_tc : float, optional
         tau_m, time constant of the slow mean, s (> 0). Default 30.
     pair : tuple of two ints, optional
@@ -150,7 +151,7 @@ class TensionGovernor:
                  accel: float, speed_limit: float, *, tension_tc: float = 0.0,
                  floor_frac: float = 0.0, mean_tc: float = 30.0, pair=None, n: int = 3,
                  floor_frac_hw: float | None = None, hw_from: float = 21.0,
-                 hw_full: float = 24.0, dtype=np.float32):  # fmt: skip
+                 hw_full: float = 25.0, dtype=np.float32):  # fmt: skip
         checks = (
             ("dt", dt, dt > 0), ("tension_min", tension_min, tension_min >= 0),
             ("gain", gain, gain > 0), ("reel_in_max", reel_in_max, reel_in_max >= 0),

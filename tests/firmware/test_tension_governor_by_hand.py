@@ -330,15 +330,20 @@ def test_bad_schedule_arguments_are_refused_by_name(kw):
         gov(floor_frac=0.5, **{"floor_frac_hw": 0.5, **kw})
 
 
-def test_the_flown_schedule_layer_loads():
-    """``tg_sched.parm`` (the envelope's scheduled floor) through the parameter table: 0.8
-    up to 21 m/s, 0.5 from 24 m/s, the table's defaults the same winds."""
+def test_the_flown_schedule_layers_load():
+    """The envelope's scheduled floors through the parameter table: ``tg_sched_d.parm``
+    (kept) 0.8 up to 21 m/s, 0.5 from 25 m/s, the table's defaults the same winds;
+    ``tg_sched.parm`` 0.5 from 24 m/s."""
     from pathlib import Path
 
+    layers = Path(__file__).resolve().parents[2] / "tools/experiments/results/turbulence"
     p = ParamStore()
-    assert (p["TG_HW_FROM"], p["TG_HW_FULL"]) == (21.0, 24.0)
-    root = Path(__file__).resolve().parents[2]
-    p.load_parm(root / "tools/experiments/results/turbulence/tg_sched.parm")
+    assert (p["TG_HW_FROM"], p["TG_HW_FULL"]) == (21.0, 25.0)
+    p.load_parm(layers / "tg_sched_d.parm")
     g = TensionGovernor.from_params(p, DT)
-    assert [g.frac_at(w) for w in (None, 17.5, 21.0, 24.0, 25.0)] == [0.8, 0.8, 0.8, 0.5, 0.5]
+    assert [g.frac_at(w) for w in (None, 17.5, 21.0, 25.0, 30.0)] == [0.8, 0.8, 0.8, 0.5, 0.5]
+    assert g.frac_at(23.0) == pytest.approx(0.65)
+    p.load_parm(layers / "tg_sched.parm")
+    g = TensionGovernor.from_params(p, DT)
+    assert [g.frac_at(w) for w in (21.0, 24.0)] == [0.8, 0.5]
     assert g.frac_at(22.5) == pytest.approx(0.65)
