@@ -11,6 +11,7 @@ SIGTERM), and writes the metrics and plots.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -513,6 +514,10 @@ def _hil_handler(args) -> int:
 def run_sim(scenario_path: str, out_dir: Path, *, duration=None, gains=None) -> dict:
     """The rehearsal in one process; ``gains`` as :func:`run_hil`'s (``--params``)."""
     scenario = load_scenario(scenario_path)
+    if duration is not None and duration > scenario.duration:
+        # the plant's wind is drawn for the scenario's length: longer, it must be longer
+        # (shorter runs keep the scenario's draws, and so its trajectory)
+        scenario = dataclasses.replace(scenario, duration=float(duration))
     files = param_files(gains)
     check_params(scenario, files)
     out_dir.mkdir(parents=True, exist_ok=True)
