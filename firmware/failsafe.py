@@ -205,7 +205,6 @@ class FailsafeManager:
         self.junk_rate = 0.0
         self.track = [0.0, 0.0, 0.0]  # m: leaky integral of modelled - measured line speed
         self.v_model = [0.0, 0.0, 0.0]  # m/s: the drive model's line speed
-        self._track_key, self._track_consts = None, None  # track_drives' (dt, tau), factors
         self.error_since_us: list[int | None] = [None, None, None]
         self.lc_last_us: list[int | None] = [None, None, None]
         self.wind_last_us: int | None = None
@@ -529,28 +528,22 @@ class FailsafeManager:
         """Every control tick, before the new commands: the drive model (the first-order
         lag WNCH_TAU of the line speed behind its command) follows the commands sent, and
         the leaky integral of model minus measured speed is the line's tracking error."""
-        tau = self.p["WNCH_TAU"]
-        key = (dt, tau)
-        if key != self._track_key:  # the same dt and tau every tick: two exp() kept
-            self._track_consts = (math.exp(-dt / TRACK_LEAK_S), 1.0 - math.exp(-dt / tau))
-            self._track_key = key
-        leak, lag = self._track_consts
-        timeout = self.p["FS_DRV_TMO"]
-        track, v_model, idle, lock = self.track, self.v_model, self.idle_winches, self.lock
+        leak = math.exp(-dt / TRACK_LEAK_S)
+        lag = 1.0 - math.exp(-dt / self.p["WNCH_TAU"])
         for i, state in enumerate(inputs.drive_state):
             measured = inputs.line_speed[i]
             live = (
                 inputs.armed and state == AXIS_STATE_CLOSED_LOOP_CONTROL
-                and i not in idle and not lock
+                and i not in self.idle_winches and not self.lock
             )  # fmt: skip
-            if live and inputs.encoder_age_s[i] <= timeout:
-                track[i] = track[i] * leak + (v_model[i] - measured) * dt
+            if live and inputs.encoder_age_s[i] <= self.p["FS_DRV_TMO"]:
+                self.track[i] = self.track[i] * leak + (self.v_model[i] - measured) * dt
             else:
-                track[i] = 0.0
+                self.track[i] = 0.0
             # the command sent last tick is the one the drive follows now
-            v_model[i] += lag * (inputs.line_speed_sent[i] - v_model[i])
+            self.v_model[i] += lag * (inputs.line_speed_sent[i] - self.v_model[i])
             if not live:
-                v_model[i] = measured
+                self.v_model[i] = measured
 
     def _on_detect(self, r: Rule) -> None:
         severity = "warning" if r.action in ("warn", "fallback") else "critical"

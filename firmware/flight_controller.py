@@ -426,17 +426,16 @@ class FlightController:
                 handler(t, values)
 
             return vehicle
-        plausible, unpack_in_range = self._plausible, mc.unpack_in_range
+        plausible, in_range = self._plausible, mc.in_range_values
         source, last_bytes, why = FRAME_SOURCE.get(name), self._last_bytes, self.sensor_why
 
         def sensor(msg):
             data = msg.data
-            values = unpack_in_range(data)  # None: a value out of range
+            values = unpack(data)
             t = self.now_us if not self.realtime else int(time.monotonic() * 1e6)
             data = bytes(data)
             last = last_bytes.get(name)
-            if values is None or (last is not None and last[0] == data):
-                values = unpack(data)
+            if (last is not None and last[0] == data) or not in_range(*values):
                 if not plausible(mc, values, data, t):  # the whole check, and its counts
                     return
             else:  # what _plausible does for a frame in range and with new bytes
@@ -475,11 +474,9 @@ class FlightController:
         """:meth:`on_frame` of each of ``frames`` in order (a period's, drained at once):
         the same checks and paths, with the per-frame lookups made once for the lot."""
         counters, get = self.counters, self._dispatch.get
-        counters.frames += len(frames)
         for msg in frames:
-            # (id, 1) is the key (id, True): bool() is left to on_frame, where a frame
-            # whose flag is neither lands (a miss here)
-            entry = get((msg.arbitration_id, msg.is_extended_id))
+            counters.frames += 1
+            entry = get((msg.arbitration_id, bool(msg.is_extended_id)))
             if (
                 entry is None or msg.is_error_frame or msg.is_remote_frame or msg.is_fd
                 or len(msg.data) != entry[1] or msg.dlc != entry[1]

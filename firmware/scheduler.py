@@ -113,26 +113,23 @@ class Scheduler:
                 st.missed_deadlines += 1
             if self.record_jitter:
                 st.jitter_us.append(late)
-        # the loop's constants as locals: this runs every tick, for every task
-        clock, cpu, period = self.exec_clock, self.cpu_clock, self.period_us
-        half = 0.5 * period
-        loop_start = clock()
+        loop_start = self.exec_clock()
         for task in self.tasks:
-            due = task.next_due_us
-            if due is None:
-                due = task.next_due_us = now_us
-            if now_us + half < due:
+            if task.next_due_us is None:
+                task.next_due_us = now_us
+            if now_us + 0.5 * self.period_us < task.next_due_us:
                 continue
+            cpu = self.cpu_clock
             c0 = cpu() if cpu is not None else 0
-            t0 = clock()
+            t0 = self.exec_clock()
             # When the task starts, in scheduling time. In real time the work of the tasks
             # before it in this tick delays it too (a task starved by a long one ahead of it
             # starts late); in lockstep simulated time stands still within a tick.
             start_us = now_us if due_us is None else now_us + (t0 - loop_start) / 1000.0
-            if start_us - due >= period:
+            if start_us - task.next_due_us >= self.period_us:
                 task.slips += 1
             task.fn(now_us)
-            dt_us = (clock() - t0) / 1000.0
+            dt_us = (self.exec_clock() - t0) / 1000.0
             if cpu is not None:
                 c_us = (cpu() - c0) / 1000.0
                 if task.cpu_max_us is None or c_us > task.cpu_max_us:
@@ -145,10 +142,9 @@ class Scheduler:
                 task.overruns += 1
             # Next due time on the task's own grid, skipping missed slots (counted as slips).
             interval = 1e6 / task.rate_hz
-            due = task.next_due_us + interval
-            while due + half <= now_us:
-                due += interval
-            task.next_due_us = due
+            task.next_due_us += interval
+            while task.next_due_us + 0.5 * self.period_us <= now_us:
+                task.next_due_us += interval
         loop_us = (self.exec_clock() - loop_start) / 1000.0
         st.busy_us += loop_us
         st.max_loop_us = max(st.max_loop_us, loop_us)

@@ -73,9 +73,6 @@ class MessageCodec:
         ValueError (naming the signal) for a NaN.
     in_range_values : callable
         ``in_range_values(*values) -> bool``: every value inside its range (a NaN is not).
-    unpack_in_range : callable
-        ``unpack_in_range(data) -> tuple or None``: ``unpack(data)`` when every value is
-        inside its range, else None (the firmware's per-frame path: one call for both).
     source : str
         The generated Python source of ``pack`` and ``unpack`` (for reading and review).
     """
@@ -91,7 +88,6 @@ class MessageCodec:
     unpack: object = field(repr=False)
     pack_saturated: object = field(repr=False)
     in_range_values: object = field(repr=False)
-    unpack_in_range: object = field(repr=False)
     source: str = field(repr=False)
     message: Message = field(repr=False, default=None)  # the cantools message compiled
 
@@ -142,8 +138,6 @@ def _scaled_to_raw(sig, var: str) -> str:
     if isinstance(conv, LinearIntegerConversion):
         # cantools divides only when the division is not exact (precision kept)
         return f"_int_raw({var}, {conv.offset!r}, {conv.scale!r})"
-    if conv.offset == 0:  # v - 0 is v for every number (-0.0 and NaN included)
-        return f"round({var} / {conv.scale!r})"
     return f"round(({var} - {conv.offset!r}) / {conv.scale!r})"
 
 
@@ -225,25 +219,30 @@ def compile_message(msg: Message) -> MessageCodec:
         f"    return {_pack_expr(msg, args, '_S')}",
         "",
     ]
-    # unpack's body: the raw codes read, then the physical values (one line a signal)
     if fmt is not None:
         by_start = sorted(range(len(order)), key=lambda i: order[i].start)
         fields = [f"r{i}" for i in by_start]
-        body = [f"    {', '.join(fields)}{',' if len(fields) == 1 else ''} = _S.unpack(data)"]
-        body += [f"    {a} = {_raw_to_scaled(order[i], f'r{i}')}" for i, a in enumerate(args)]
+        scaled = ", ".join(_raw_to_scaled(order[i], f"r{i}") for i in range(len(order)))
+        lines += [
+            "def unpack(data):",
+            f"    {', '.join(fields)}{',' if len(fields) == 1 else ''} = _S.unpack(data)",
+            f"    return ({scaled}{',' if len(order) == 1 else ''})",
+        ]
     else:
         if any(s.conversion.is_float for s in order):
             raise CodegenError(f"{msg.name}: a float signal that is not byte-aligned")
-        body = ["    n = int.from_bytes(data, 'little')"]
+        lines += [
+            "def unpack(data):",
+            "    n = int.from_bytes(data, 'little')",
+        ]
         for i, s in enumerate(order):
             mask = (1 << s.length) - 1
-            body.append(f"    r{i} = (n >> {s.start}) & {mask}")
+            lines.append(f"    r{i} = (n >> {s.start}) & {mask}")
             if s.is_signed:
                 sign = 1 << (s.length - 1)
-                body.append(f"    r{i} = r{i} - {1 << s.length} if r{i} & {sign} else r{i}")
-        body += [f"    v{i} = {_raw_to_scaled(s, f'r{i}')}" for i, s in enumerate(order)]
-    values = f"({', '.join(args)}{',' if len(args) == 1 else ''})"
-    lines += ["def unpack(data):", *body, f"    return {values}"]
+                lines.append(f"    r{i} = r{i} - {1 << s.length} if r{i} & {sign} else r{i}")
+        scaled = ", ".join(_raw_to_scaled(s, f"r{i}") for i, s in enumerate(order))
+        lines.append(f"    return ({scaled}{',' if len(order) == 1 else ''})")
     inf = float("inf")
     lo = [-inf if s.minimum is None else s.minimum for s in order]
     hi = [inf if s.maximum is None else s.maximum for s in order]
@@ -252,10 +251,6 @@ def compile_message(msg: Message) -> MessageCodec:
     lines += ["", f"def in_range({', '.join(args)}):"]
     checks = [f"_lo{i} <= {a} <= _hi{i}" for i, a in enumerate(args)]
     lines.append(f"    return {' and '.join(checks) or 'True'}")
-    # unpack and in_range in one call (the firmware's per-frame path)
-    lines += ["", "def unpack_in_range(data):", *body]
-    lines += [f"    if {' and '.join(checks) or 'True'}:", f"        return {values}"]
-    lines += ["    return None"]
     lines += ["", f"def pack_saturated({', '.join(args)}):"]
     for i, a in enumerate(args):
         lines.append(f"    if {a} != {a}:")
@@ -281,7 +276,6 @@ def compile_message(msg: Message) -> MessageCodec:
         unpack=scope["unpack"],
         pack_saturated=scope["pack_saturated"],
         in_range_values=scope["in_range"],
-        unpack_in_range=scope["unpack_in_range"],
         source=source,
         message=msg,
     )

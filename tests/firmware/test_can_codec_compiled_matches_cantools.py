@@ -69,8 +69,6 @@ def test_every_signal_packs_and_unpacks_as_cantools(msg):
             mine = mc.unpack(want)
             assert mine == tuple(back[s] for s in mc.signals)
             assert [type(x) for x in mine] == [type(back[s]) for s in mc.signals]
-            # the firmware's one-call decode: the same values, as every one is in range
-            assert mc.unpack_in_range(want) == mine
             # quantisation: the value back is within half a step of the value sent
             i = mc.signals.index(sig.name)
             if sig.conversion.is_float:
@@ -94,9 +92,6 @@ def test_raw_codes_at_both_ends_of_each_field_decode_as_cantools(msg):
             data = msg.encode(raw, scaling=False, strict=False)
             want = msg.decode(data, decode_choices=False)
             assert mc.unpack(data) == tuple(want[s] for s in mc.signals), (sig.name, code)
-            # a code beyond the signal's range decodes to None in the one-call decode
-            values = mc.unpack(data)
-            assert mc.unpack_in_range(data) == (values if mc.in_range(values) else None)
 
 
 @pytest.mark.parametrize("msg", MESSAGES, ids=lambda m: m.name)
