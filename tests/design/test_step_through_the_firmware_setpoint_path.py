@@ -51,3 +51,10 @@ def test_setpoints_follow_the_ramps_and_the_metrics_start_at_the_step(design, ve
     assert r["metrics"]["altitude"]["settling_time"] > 31.0
     stepped = closed_loop_nonlinear(d, sc, start=tr, vehicle=vehicle)
     np.testing.assert_array_equal(stepped["setpoint"][0], sc.targets)
+
+
+def test_every_setpoint_path_the_cli_offers_has_its_line_in_the_report():
+    from tools.design.compare_designs import PATH_NOTE
+    from tools.design.design_cli import SETPOINT_PATHS
+
+    assert tuple(PATH_NOTE) == SETPOINT_PATHS

@@ -41,7 +41,7 @@ from firmware.parameters import write_parm
 from plant_sim.vehicle import load_vehicle
 from tools.cli_args import positive_float
 from tools.design.control_design import DesignError
-from tools.design.design_cli import alt_acc
+from tools.design.design_cli import add_split_arguments
 from tools.design.envelope_design import (
     DESIGNS,
     SPLIT_ALT_ACC,
@@ -62,7 +62,7 @@ MIN_DECAY = 0.02  # 1/s, the issue's target
 SLACK_MAX_PCT = 1.0  # %, the issue's target
 
 
-#: What the step test's line says of ``--setpoint-path``.
+#: What the step test's line says of each ``--setpoint-path`` (SETPOINT_PATHS).
 PATH_NOTE = {
     "step": "",
     "firmware": ", flown through the firmware's set-point path (ramps, CTL_ALT_ACC, the "
@@ -388,15 +388,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=_seed, nargs="+", default=[1, 2, 3])
     p.add_argument("--scale", type=float, default=1.0, help="Dryden turbulence scale")
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
-    p.add_argument("--setpoint-path", choices=tuple(PATH_NOTE), default="step",
-                   help="step: the set-points step (the paper's test); firmware: the steps "
-                        "flown through the firmware's ramps, acceleration limit and "
-                        "reference feed-forward the design is flown with")  # fmt: skip
-    p.add_argument("--alt-acc", type=alt_acc, default=SPLIT_ALT_ACC,
-                   help="the split designs' CTL_ALT_ACC, m/s^2 (default %(default)g)")  # fmt: skip
-    p.add_argument("--split-tuning", default=None, metavar="FILE",
-                   help="the split designs' tuning per wind, a TOML file (default: bat35's "
-                        "SPLIT_TUNING)")  # fmt: skip
+    add_split_arguments(p, setpoint_path=True)
     p.set_defaults(func=run)
     return p
 

@@ -371,6 +371,30 @@ def alt_acc(text: str) -> float:
     return value
 
 
+#: ``--setpoint-path``'s choices: the paper's step, or the firmware's set-point path
+#: (:class:`tools.design.nonlinear_check.SetpointPath`).
+SETPOINT_PATHS = ("step", "firmware")
+
+
+def add_split_arguments(p, *, setpoint_path: bool = False, alt_acc_default=SPLIT_ALT_ACC):
+    """The split designs' options that ``lta design``, ``compare-designs`` and
+    ``tune-split`` share: ``--alt-acc``, ``--split-tuning`` and (``setpoint_path``) the
+    step test's ``--setpoint-path``."""
+    if setpoint_path:
+        p.add_argument("--setpoint-path", choices=SETPOINT_PATHS, default="step",
+                       help="step: the set-points step (the paper's test); firmware: the "
+                            "steps flown through the firmware's ramps, acceleration limit "
+                            "and reference feed-forward the design is flown with")  # fmt: skip
+    p.add_argument("--alt-acc", type=alt_acc, default=alt_acc_default,
+                   help="the split designs' altitude set-point acceleration limit "
+                        "(CTL_ALT_ACC), m/s^2 (0: none; default: "
+                        f"{SPLIT_ALT_ACC:g})")  # fmt: skip
+    p.add_argument("--split-tuning", default=None, metavar="FILE",
+                   help="the split designs' tuning per wind (a TOML file of [[point]] wind, "
+                        "alpha, altitude_integral, pitch_integral; default: bat35's "
+                        "SPLIT_TUNING)")  # fmt: skip
+
+
 def _design_tuning(args, outputs, tuned_table) -> tuple[list, list, str]:
     """eps, p and where they came from: the command line (a missing one from the table),
     else the table (``--tuning FILE`` or the committed one), else the core's defaults."""
@@ -816,12 +840,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="use the (eps, p) of an earlier --tune run (its tuning.json)",
     )
     p.add_argument("--workers", type=positive_int, default=None, help="processes for --tune")
-    p.add_argument("--alt-acc", type=alt_acc, default=SPLIT_ALT_ACC,
-                   help="the split designs' altitude set-point acceleration limit "
-                        "(CTL_ALT_ACC), m/s^2 (0: none; default %(default)g)")  # fmt: skip
-    p.add_argument("--split-tuning", default=None, metavar="FILE",
-                   help="the split designs' tuning per wind (a TOML file of [[point]] wind, "
-                        "alpha, altitude_integral, pitch_integral; default: bat35's)")  # fmt: skip
+    add_split_arguments(p)
     p.add_argument("--dt", type=positive_float, default=0.01, help="loop period, s")
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
     p.add_argument("--out", type=Path, required=True, help="output directory")

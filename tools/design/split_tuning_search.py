@@ -151,7 +151,7 @@ def run(args) -> int:
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    from tools.design.design_cli import alt_acc
+    from tools.design.design_cli import add_split_arguments
 
     p = subparsers.add_parser("tune-split", help="the lqi-split tuning search (step test)",
                               description=__doc__.splitlines()[0])  # fmt: skip
@@ -164,15 +164,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--pitch-int", type=positive_float, nargs="+", default=list(MULTIPLIERS),
                    help="pitch integral scale multipliers (larger: weaker)")  # fmt: skip
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
-    p.add_argument("--setpoint-path", choices=("step", "firmware"), default="step",
-                   help="step: the set-points step (lta paper's test); firmware: through "
-                        "the firmware's ramps and reference feed-forward")  # fmt: skip
-    p.add_argument("--alt-acc", type=alt_acc, default=None,
-                   help="with --setpoint-path firmware: CTL_ALT_ACC, m/s^2 (default: the "
-                        "split designs')")  # fmt: skip
-    p.add_argument("--split-tuning", default=None, metavar="FILE",
-                   help="the table the multipliers apply to (a TOML file; default: bat35's "
-                        "SPLIT_TUNING)")  # fmt: skip
+    add_split_arguments(p, setpoint_path=True, alt_acc_default=None)
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.set_defaults(func=run)
     return p
