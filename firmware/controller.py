@@ -260,6 +260,22 @@ class MultivariablePI:
                 ff = ff + self.Kv @ np.asarray(setpoint_rate, dtype=self.dtype).reshape(self.n_y)
         return ff, self._feedforward or self._ref_feedforward
 
+    def preload_integral(self, x_est, setpoint, command) -> None:
+        """Bumpless start: preload the integral (least squares through pinv(Ki)) so that
+        this period's command, with the set-point ``setpoint`` at the state ``x_est``, is
+        ``command`` (3,), m/s, the reference feed-forward's share included (no ramp rate at
+        the switch); the acceleration limit starts from ``command``."""
+        x = np.asarray(x_est).astype(self.dtype)
+        e = np.asarray(setpoint, dtype=self.dtype) - self.C @ x
+        cmd = np.asarray(command).astype(self.dtype)
+        want = cmd - (self.u0 - self.Kd @ (x - self.x0) + self.Kp @ e)
+        if self._ref_feedforward:
+            want = want - self.feedforward(0.0, setpoint)[0]
+        self.integral = (
+            np.linalg.pinv(self.Ki.astype(np.float64)) @ want.astype(np.float64)
+        ).astype(self.dtype)
+        self.u_prev = cmd
+
     def set_gains(self, Kd, Kp, Ki, x0) -> None:
         """Replace the gains and trim (gain scheduling). Bumpless in the integral: it is
         rescaled so that Ki xi, the integral's share of the command, is unchanged."""

@@ -53,6 +53,7 @@ from .setpoint_shaping import shaped_step
 from .state_layout import LINE_LENGTHS, LU0, OUTPUT_C, PHI, THETA, ZD
 from .tension_governor import TensionGovernor, hand_back
 from .turntable import TurntablePointer
+from .wind_schedule import high_wind_blend
 
 log = logging.getLogger("firmware")
 
@@ -72,12 +73,8 @@ def pitch_ceiling(p, wind: float | None) -> float:
     (before the first anemometer frame) the ceiling is ENV_PITCH_MAX.
     """
     top = p["ENV_PITCH_MAX"]
-    if wind is not None:
-        lo, hi = p["ENV_HW_FROM"], p["ENV_HW_FULL"]
-        if wind >= hi:
-            top = min(top, p["ENV_PITCH_HW"])
-        elif wind > lo:
-            top = min(top, top + (p["ENV_PITCH_HW"] - top) * (wind - lo) / (hi - lo))
+    top = min(top, high_wind_blend(top, p["ENV_PITCH_HW"], wind, p["ENV_HW_FROM"],
+                                   p["ENV_HW_FULL"]))  # fmt: skip
     return math.radians(max(top, p["ENV_PITCH_MIN"]))
 
 
@@ -353,16 +350,8 @@ class FlightController:
         if self.setpoint is None:
             return
         self._alt_speed = 0.0  # the set-point starts again from rest
-        c = self.ctl
-        x = self.est.in_base_frame(self.x_est).astype(c.dtype)
-        e = np.asarray(self.setpoint, dtype=c.dtype) - c.C @ x
-        want = self.commands.astype(c.dtype) - (c.u0 - c.Kd @ (x - c.x0) + c.Kp @ e)
-        if c._ref_feedforward:  # the reference's share (no ramp rate at the switch)
-            want = want - c.feedforward(0.0, self.setpoint)[0]
-        c.integral = (np.linalg.pinv(c.Ki.astype(np.float64)) @ want.astype(np.float64)).astype(
-            c.dtype
-        )
-        c.u_prev = self.commands.astype(c.dtype)
+        self.ctl.preload_integral(self.est.in_base_frame(self.x_est), self.setpoint,
+                                  self.commands)  # fmt: skip
 
     # ------------------------------------------------------------------ CAN input
     def _dispatch_table(self) -> dict:

@@ -67,6 +67,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .wind_schedule import high_wind_blend
+
 #: The governor's parameters: (name, default, minimum, maximum, unit, description,
 #: integer). ``firmware/parameters.py`` registers them; TG_ENABLE 0 (the default) leaves
 #: the firmware exactly as without the governor.
@@ -197,14 +199,9 @@ class TensionGovernor:
     def frac_at(self, wind: float | None) -> float:
         """The floor share f(V) at a mean wind (m/s; None: no reading yet, the low-wind
         share), as a Python float (``floor_frac`` holds it in ``dtype``)."""
-        lo, hw = self.frac_lo, self.frac_hw
-        if hw is None or wind is None:
-            return lo
-        if wind >= self.hw_full:
-            return hw
-        if wind > self.hw_from:
-            return lo + (hw - lo) * (wind - self.hw_from) / (self.hw_full - self.hw_from)
-        return lo
+        if self.frac_hw is None:
+            return self.frac_lo
+        return high_wind_blend(self.frac_lo, self.frac_hw, wind, self.hw_from, self.hw_full)
 
     def reset(self) -> None:
         """Forget the filtered tensions (the next reading starts the filter)."""

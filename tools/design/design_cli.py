@@ -376,7 +376,7 @@ def alt_acc(text: str) -> float:
 SETPOINT_PATHS = ("step", "firmware")
 
 
-def add_split_arguments(p, *, setpoint_path: bool = False, alt_acc_default=SPLIT_ALT_ACC):
+def add_split_arguments(p, *, setpoint_path: bool = False):
     """The split designs' options that ``lta design``, ``compare-designs`` and
     ``tune-split`` share: ``--alt-acc``, ``--split-tuning`` and (``setpoint_path``) the
     step test's ``--setpoint-path``."""
@@ -385,7 +385,7 @@ def add_split_arguments(p, *, setpoint_path: bool = False, alt_acc_default=SPLIT
                        help="step: the set-points step (the paper's test); firmware: the "
                             "steps flown through the firmware's ramps, acceleration limit "
                             "and reference feed-forward the design is flown with")  # fmt: skip
-    p.add_argument("--alt-acc", type=alt_acc, default=alt_acc_default,
+    p.add_argument("--alt-acc", type=alt_acc, default=SPLIT_ALT_ACC,
                    help="the split designs' altitude set-point acceleration limit "
                         "(CTL_ALT_ACC), m/s^2 (0: none; default: "
                         f"{SPLIT_ALT_ACC:g})")  # fmt: skip

@@ -210,17 +210,9 @@ def make_controller(
 
 def bumpless(ctl: MultivariablePI, x, setpoint, command=None) -> None:
     """Preload the integral so that the next command equals ``command`` (default zero), as
-    the firmware's ``FlightController._bumpless`` does (least squares through pinv(Ki))."""
-    x = np.asarray(x, dtype=ctl.dtype)
-    cmd = np.zeros(ctl.n_u) if command is None else np.asarray(command, float)
-    e = np.asarray(setpoint, dtype=ctl.dtype) - ctl.C @ x
-    want = cmd.astype(ctl.dtype) - (ctl.u0 - ctl.Kd @ (x - ctl.x0) + ctl.Kp @ e)
-    if ctl._ref_feedforward:  # the reference's share (no ramp rate at the switch)
-        want = want - ctl.feedforward(0.0, setpoint)[0]
-    ctl.integral = (np.linalg.pinv(ctl.Ki.astype(np.float64)) @ want.astype(np.float64)).astype(
-        ctl.dtype
-    )
-    ctl.u_prev = cmd.astype(ctl.dtype)
+    the firmware's ``FlightController._bumpless`` does (:meth:`MultivariablePI.
+    preload_integral`)."""
+    ctl.preload_integral(x, setpoint, np.zeros(ctl.n_u) if command is None else command)
 
 
 def initial_trim(scenario: StepScenario, vehicle: Vehicle | None = None) -> Trim:

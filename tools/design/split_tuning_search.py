@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 from tools.cli_args import positive_float
+from tools.design.envelope_design import SPLIT_ALT_ACC
 from tools.json_out import json_ready
 
 MULTIPLIERS = (0.5, 1.0, 2.0)  # integral scales
@@ -46,11 +47,11 @@ def change(mult) -> float:
 
 
 def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step",
-             alt_accel: float | None = None, split_table=None) -> dict:  # fmt: skip
+             alt_accel: float = SPLIT_ALT_ACC, split_table=None) -> dict:  # fmt: skip
     """One candidate at one wind: its design's step test (settling, overshoot, recovery
     per output, the verdict and the failures); ``setpoint_path`` "firmware": the steps
     flown through the set-point path the design is flown with (its CTL_ALT_ACC
-    ``alt_accel``, None: the split designs' default)."""
+    ``alt_accel``)."""
     from tools.design.envelope_design import (
         build_envelope_schedule,
         flight_settings,
@@ -66,8 +67,7 @@ def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step",
     imax["pitch"] *= fp
     s = build_envelope_schedule(vehicle, [wind], "lqi-split", alpha=base["alpha"] * fa,
                                 integral_max=imax, split_table=split_table)  # fmt: skip
-    acc = {} if alt_accel is None else {"alt_accel": alt_accel}
-    path = (SetpointPath.from_params(flight_settings(s[0], **acc))
+    path = (SetpointPath.from_params(flight_settings(s[0], alt_accel))
             if setpoint_path == "firmware" else None)  # fmt: skip
     r = run_wind(wind, s, vehicle, setpoint_path=path)
     m = r["nonlinear"]
@@ -82,7 +82,7 @@ def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step",
 
 
 def search(vehicle, winds, grid, progress=None, setpoint_path: str = "step",
-           alt_accel: float | None = None, split_table=None) -> dict[float, dict]:  # fmt: skip
+           alt_accel: float = SPLIT_ALT_ACC, split_table=None) -> dict[float, dict]:  # fmt: skip
     """Every candidate of ``grid`` at every wind; per wind the rows and the pick."""
     out = {}
     n = len(grid) * len(winds)
@@ -164,7 +164,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--pitch-int", type=positive_float, nargs="+", default=list(MULTIPLIERS),
                    help="pitch integral scale multipliers (larger: weaker)")  # fmt: skip
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
-    add_split_arguments(p, setpoint_path=True, alt_acc_default=None)
+    add_split_arguments(p, setpoint_path=True)
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.set_defaults(func=run)
     return p
