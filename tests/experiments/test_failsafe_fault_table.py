@@ -16,7 +16,7 @@ import pytest
 from rig_files import DATA, REPO, session_params
 
 from firmware.failsafe import rule_table
-from firmware.parameters import read_parm
+from firmware.parameters import read_layers, read_parm
 from tools.experiments.fault_table import FAULT_START, FAULT_TABLE, run_case
 
 
@@ -40,8 +40,9 @@ def test_table_names_real_rules_and_their_actions():
 
 # Rows the controller does not yet fly within the table's bounds on the gust-true plant
 # (air-relative added mass with the fluid-acceleration force, helium inertia: issue 15):
-# a tether goes slack (1.4 N in the bus delay; the slack rule fires in the 1-cos gust). Both
-# passed on the plant before. Strict: the day the controller flies them, the mark must go.
+# a tether goes slack (1 N in the bus delay; the slack rule fires in the 1-cos gust). Both
+# passed on the plant before. Strict: the day the baseline flies them, the mark must go. The
+# issue-15 controller (the split design with the governor) flies both: the test after these.
 ON_THE_GUST_TRUE_PLANT = {
     "bus_delay": "issue 15: a line slack (1.4 N) while the bus is delayed, gust-true plant",
     "wind_eog": "issue 15: the 1-cos gust's fluid acceleration slackens the fore line",
@@ -56,7 +57,32 @@ def _row(case):
 
 @pytest.mark.parametrize("case", [_row(c) for c in FAULT_TABLE])
 def test_fault_detected_acted_on_and_recovered(case, gains, tmp_path):
-    row = run_case(case, gains, tmp_path)
+    _check_row(case, run_case(case, gains, tmp_path), gains, tmp_path)
+
+
+#: The issue-15 controller: the split LQ servo's schedule and the minimum-tension governor
+#: (the layers ``make soak`` flies), over the designed gains.
+SPLIT_WITH_GOVERNOR = (
+    REPO / "tools/design/results/compare/gains/lqi-split.parm",
+    REPO / "tools/experiments/results/turbulence/tg_on.parm",
+)
+
+
+@pytest.mark.parametrize(
+    "case", [c for c in FAULT_TABLE if c.name in ON_THE_GUST_TRUE_PLANT], ids=lambda c: c.name
+)
+def test_rows_the_baseline_misses_flown_by_the_split_design_with_the_governor(
+    case, gains, tmp_path
+):
+    """The rows the paper's design does not fly within the table's bounds on the gust-true
+    plant (marked above) pass with the issue-15 controller: every check of the table."""
+    params = {**gains, **read_layers(list(SPLIT_WITH_GOVERNOR), require=False)}
+    assert params["TG_ENABLE"] == 1 and params != gains  # the layers are in force
+    _check_row(case, run_case(case, params, tmp_path), params, tmp_path)
+
+
+def _check_row(case, row, gains, tmp_path):
+    """The table's checks of one flown row (``gains``: the parameters it flew with)."""
     print(json.dumps({k: row[k] for k in ("fired", "detected_after_s", "recovered_after_s",
                                            "worst_tension_N", "min_tension_N",
                                            "altitude_excursion_m")}))  # fmt: skip

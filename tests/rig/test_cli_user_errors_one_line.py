@@ -104,6 +104,7 @@ BAD_RUNS = [
     (["campaign", "{toml}", "--out", "{dir}/camp"], "TOML"),
     (["campaign", "{dir}/none.toml", "--out", "{dir}/camp"], "none.toml"),
     (["faults", "--gains", "{junk}", "--out", "{dir}/faults"], "unknown parameter"),
+    (["faults", "--params", "{junk}", "--out", "{dir}/faults"], "unknown parameter"),
     (["soak", "--gains", "{junk}", "--out", "{dir}/soak", "--hours", "0.001"], "unknown parameter"),
     (
         ["turbulence", "--gains", "{junk}", "--out", "{dir}/turb", "--minutes", "0.1"],

@@ -26,6 +26,7 @@ import numpy as np
 
 from firmware.failsafe import ACTION_RANK, rule_table
 from plant_sim.scenario import load_scenario, write_scenario
+from tools.cli_args import PARAMS_HELP
 from tools.experiments.run_metrics import SLACK_TENSION_N, read_truth
 from tools.json_out import json_ready
 from tools.rig.closed_loop import run_in_process
@@ -380,9 +381,17 @@ def format_table(rows: list[dict]) -> str:
 
 
 def run_table(
-    out_dir: Path, gains: str | None = None, only=None, progress=print, wind: float | None = None
+    out_dir: Path,
+    gains: str | None = None,
+    only=None,
+    progress=print,
+    wind: float | None = None,
+    layers=(),
 ) -> list[dict]:
-    from firmware.parameters import read_parm
+    """Fly the table's cases (``only``: these), with the gains (``gains``, default designed)
+    and the ``layers`` (``--params`` files) over them; returns the rows, and writes
+    ``faults.json``, ``faults.csv`` and ``faults.md`` in ``out_dir``."""
+    from firmware.parameters import read_layers, read_parm
     from tools.rig.hil import prepare_params
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -399,7 +408,7 @@ def run_table(
         gains_path, _ = prepare_params(load_scenario(base / "scenario.toml"), base, None)
     else:
         gains_path = Path(gains)
-    params = read_parm(gains_path)
+    params = {**read_parm(gains_path), **read_layers(list(layers), require=False)}
     rows = []
     for i, case in enumerate(cases):
         row = run_case(case, params, out_dir / case.name, wind)
@@ -420,6 +429,11 @@ def run_table(
         f"Each case: hold at 150 m, {BASE_WIND if wind is None else wind:g} "
         f"m/s; the fault from t = {FAULT_START:g} s for its "
         "duration (scenario in `<case>/scenario.toml`, plot in `<case>/<case>.png`).",
+        *(
+            ["", "Parameter layers over the gains: " + ", ".join(f"`{x}`" for x in layers) + "."]
+            if layers
+            else []
+        ),  # fmt: skip
         "",
         format_table(rows),
         "",
@@ -444,11 +458,14 @@ def _envelope_wind(text: str) -> float:
 
 
 def _handler(args) -> int:
-    if args.gains:  # a bad or incomplete --gains is refused before anything starts
-        from firmware.parameters import read_layers
+    from firmware.parameters import read_layers
 
+    if args.gains:  # a bad or incomplete --gains is refused before anything starts
         read_layers([args.gains], need_rig=False)
-    rows = run_table(Path(args.out), args.gains, args.only, wind=args.wind)
+    layers = args.params or []
+    if layers:  # as is a bad --params file
+        read_layers(layers, require=False)
+    rows = run_table(Path(args.out), args.gains, args.only, wind=args.wind, layers=layers)
     print(format_table(rows))
     print(
         f"\n{sum(r['pass'] for r in rows)}/{len(rows)} cases pass; report in {args.out}/faults.md"
@@ -464,6 +481,9 @@ def add_parser(subparsers):
     )
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--gains", default=None, help="gain schedule .parm (default: designed)")
+    p.add_argument("--params", action="append", default=None,
+                   help=PARAMS_HELP + " (over the gains, e.g. a controller's schedule and a "
+                   "TG_ENABLE 1 layer)")  # fmt: skip
     p.add_argument("--only", nargs="+", default=None, metavar="CASE", help="run these cases")
     p.add_argument(
         "--wind",
