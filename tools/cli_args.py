@@ -13,6 +13,21 @@ PARAMS_HELP = (
 )
 
 
+def checked_param_files(args) -> list[str]:
+    """The ``--params`` layers of a subcommand that flies the firmware over a ``--gains``
+    schedule (``lta turbulence``, ``soak``, ``faults``), every file read once before anything
+    starts: a bad or incomplete ``--gains`` and a bad ``--params`` file are refused here
+    (``ParameterError``: one line, exit 2), not after a schedule has been designed."""
+    from firmware.parameters import read_layers
+
+    if getattr(args, "gains", None):
+        read_layers([args.gains], need_rig=False)
+    layers = list(args.params or [])
+    if layers:
+        read_layers(layers, require=False)
+    return layers
+
+
 class UsageError(ValueError):
     """Options that do not go together (one line on stderr, exit status 2)."""
 

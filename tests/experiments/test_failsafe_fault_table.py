@@ -44,7 +44,7 @@ def test_table_names_real_rules_and_their_actions():
 # passed on the plant before. Strict: the day the baseline flies them, the mark must go. The
 # issue-15 controller (the split design with the governor) flies both: the test after these.
 ON_THE_GUST_TRUE_PLANT = {
-    "bus_delay": "issue 15: a line slack (1.4 N) while the bus is delayed, gust-true plant",
+    "bus_delay": "issue 15: a line slack (1 N) while the bus is delayed, gust-true plant",
     "wind_eog": "issue 15: the 1-cos gust's fluid acceleration slackens the fore line",
 }
 

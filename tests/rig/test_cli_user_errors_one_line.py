@@ -107,6 +107,14 @@ BAD_RUNS = [
     (["faults", "--params", "{junk}", "--out", "{dir}/faults"], "unknown parameter"),
     (["soak", "--gains", "{junk}", "--out", "{dir}/soak", "--hours", "0.001"], "unknown parameter"),
     (
+        ["soak", "--params", "{junk}", "--out", "{dir}/soak", "--hours", "0.001"],
+        "unknown parameter",
+    ),
+    (
+        ["turbulence", "--params", "{junk}", "--out", "{dir}/turb", "--minutes", "0.1"],
+        "unknown parameter",
+    ),
+    (
         ["turbulence", "--gains", "{junk}", "--out", "{dir}/turb", "--minutes", "0.1"],
         "unknown parameter",
     ),

@@ -26,7 +26,7 @@ import numpy as np
 
 from firmware.failsafe import ACTION_RANK, rule_table
 from plant_sim.scenario import load_scenario, write_scenario
-from tools.cli_args import PARAMS_HELP
+from tools.cli_args import PARAMS_HELP, checked_param_files
 from tools.experiments.run_metrics import SLACK_TENSION_N, read_truth
 from tools.json_out import json_ready
 from tools.rig.closed_loop import run_in_process
@@ -458,13 +458,7 @@ def _envelope_wind(text: str) -> float:
 
 
 def _handler(args) -> int:
-    from firmware.parameters import read_layers
-
-    if args.gains:  # a bad or incomplete --gains is refused before anything starts
-        read_layers([args.gains], need_rig=False)
-    layers = args.params or []
-    if layers:  # as is a bad --params file
-        read_layers(layers, require=False)
+    layers = checked_param_files(args)  # a bad --gains or --params refused before anything starts
     rows = run_table(Path(args.out), args.gains, args.only, wind=args.wind, layers=layers)
     print(format_table(rows))
     print(

@@ -27,7 +27,7 @@ import numpy as np
 
 from firmware.failsafe import rule_table
 from plant_sim.scenario import load_scenario, write_scenario
-from tools.cli_args import PARAMS_HELP
+from tools.cli_args import PARAMS_HELP, checked_param_files
 from tools.experiments.fault_table import BASE, FAULT_START, FAULT_TABLE
 from tools.experiments.run_metrics import SLACK_TENSION_N, read_truth
 from tools.json_out import json_ready
@@ -380,13 +380,7 @@ def format_soak(s: dict) -> str:
 
 
 def _handler(args) -> int:
-    from firmware.parameters import read_layers
-
-    if args.gains:  # a bad or incomplete --gains is refused before anything starts
-        read_layers([args.gains], need_rig=False)
-    layers = args.params or []
-    if layers:  # as is a bad --params file
-        read_layers(layers, require=False)
+    layers = checked_param_files(args)  # a bad --gains or --params refused before anything starts
     if not (math.isfinite(args.scale) and 0.0 <= args.scale <= 3.0):
         from tools.cli_args import UsageError
 

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from plant_sim.scenario import load_scenario, write_scenario
-from tools.cli_args import PARAMS_HELP, UsageError
+from tools.cli_args import PARAMS_HELP, UsageError, checked_param_files
 from tools.design.schedule_builder import DEFAULT_WINDS
 from tools.experiments.run_metrics import SLACK_TENSION_N, read_truth
 from tools.json_out import json_ready
@@ -310,15 +310,9 @@ def pitch_above_ceiling(pitch: float, winds, layers=()) -> str | None:
 
 
 def _handler(args) -> int:
-    from firmware.parameters import read_layers
-
     if args.compare:
         return _compare_handler(args)
-    if args.gains:  # a bad or incomplete --gains is refused before anything starts
-        read_layers([args.gains], need_rig=False)
-    layers = args.params or []
-    if layers:  # a bad file is refused before anything starts
-        read_layers(layers, require=False)
+    layers = checked_param_files(args)  # refused before anything starts
     out = Path(args.out)
     t0 = time.perf_counter()
 
