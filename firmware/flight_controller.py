@@ -986,8 +986,21 @@ class FlightController:
         with self.collector_in_task_table():
             self._serve_realtime(stop, duration_s)
 
+    def _wait_for_first_frame(self, stop) -> None:
+        """Real time: wait up to ``SCHED_BOOT_WAIT`` for the bus's first frame (handled
+        as the loop handles frames) before the loop's clock starts. Started at once the
+        first ticks met a plant process still starting on the same cores: the control
+        task ran 0.2-0.3 ms of CPU in 4 ms of wall time."""
+        end = time.monotonic() + self.p["SCHED_BOOT_WAIT"]
+        while not stop() and (left := end - time.monotonic()) > 0:
+            msg = self.bus.recv(timeout=min(left, 0.1))
+            if msg is not None:
+                self.on_frame(msg)
+                return
+
     def _serve_realtime(self, stop, duration_s) -> None:
         period_ns = int(1e9 / self.rate)
+        self._wait_for_first_frame(stop)
         t0 = time.monotonic_ns()
         k = 0
         while not stop():

@@ -71,6 +71,10 @@ def _base_definitions() -> list[ParamDef]:
     return [
         d("SCHED_LOOP_RATE", 100, 10, 400, "Hz", "control loop rate", integer=True),
         d("SCHED_DEBUG", 0, 0, 1, "", "log scheduler overruns as they happen", integer=True),
+        # Real time: the loop's clock starts at the first frame heard (the sensors up, as
+        # ArduPilot's setup waits for its IMU), so a plant still starting on the same
+        # machine does not take the core from the first ticks; 0 starts at once.
+        d("SCHED_BOOT_WAIT", 10.0, 0.0, 60.0, "s", "real time: longest wait for a first frame"),
         # 0 refuses any roll set-point but level; the gains stay as designed (zeroing their roll
         # columns would take part of the roll state feedback out of an LQ servo's split Kd).
         d("CTL_ENABLE_ROLL", 1, 0, 1, "", "accept roll set-points other than level", integer=True),

@@ -18,7 +18,7 @@ import can
 import pytest
 from rig_files import DATA
 
-from firmware.can.database import CanCodec
+from firmware.can.database import BadFrame, CanCodec
 from firmware.can.transport import open_bus
 from firmware.parameters import read_parm
 from plant_sim.scenario import load_scenario
@@ -181,25 +181,58 @@ def test_flood_over_the_hub_between_two_processes(params, clean, tmp_path):
     batch = []
     for _ in range(600):
         batch += unknown_frames(rng, 8) + error_frames(1) + malformed_known(rng)[:1]
-    n_unknown = 600 * 8
+    # The flood's last frame: an id unknown_frames never draws (its extended ids below 0x800
+    # are the known ids' twins only), so a listener can tell when the hub relayed it all.
+    sentinel = can.Message(arbitration_id=UNKNOWN_STD[-1], is_extended_id=True, data=b"end")
+    batch.append(sentinel)
+    n_unknown = 600 * 8 + 1
     n_bad = 600 * 2
     report = {}
     with start_hub() as hub:
         junk = open_bus(hub.spec)
+        watch = open_bus(hub.spec)  # hears the flood as the firmware and the plant do
+
+        def sync_counter(m):
+            if m is None or m.arbitration_id != SYNC.frame_id or m.is_extended_id:
+                return None
+            try:  # the flood's malformed frames include a short Plant_Sync
+                return CODEC.decode(m)[1]["Frame_Counter"]
+            except BadFrame:
+                return None
 
         def during(fw, plant):
             deadline = time.monotonic() + 120
             while time.monotonic() < deadline:  # wait for sync 100 (1 s in)
-                m = junk.recv(1.0)
-                if m is not None and m.arbitration_id == SYNC.frame_id:
-                    if CODEC.decode(m)[1]["Frame_Counter"] >= 100:
-                        break
+                k = sync_counter(junk.recv(1.0))
+                if k is not None and k >= 100:
+                    break
             t0 = time.monotonic()
             for m in batch:
                 junk.send(m)
             report["flood_s"] = time.monotonic() - t0
+            # The hub relays to every client in the order it reads, so once the listener
+            # has the sentinel the firmware and the plant have the whole flood queued ahead
+            # of the next sync. The firmware answers sync K + 1 (K the last one before the
+            # sentinel) only after reading what came before it, and the plant sends K + 2
+            # only after reading that answer: both have then counted the whole flood.
+            last, delivered_at = None, None
+            while time.monotonic() < deadline and plant.poll() is None:
+                m = watch.recv(0.5)
+                k = sync_counter(m)
+                if k is not None:
+                    last = k
+                    if delivered_at is not None and k >= delivered_at + 2:
+                        break
+                elif (
+                    m is not None
+                    and m.is_extended_id
+                    and m.arbitration_id == sentinel.arbitration_id
+                ):
+                    delivered_at = last
+            report["flood_counted_in_run"] = delivered_at is not None and plant.poll() is None
             report["plant_still_running"] = plant.poll() is None
             junk.shutdown()
+            watch.shutdown()
 
         r = run_lockstep_processes(SHORT, hub.spec, tmp_path, list(params[:2]), during=during)
     fw, pl = r["firmware"], r["plant"]
@@ -208,6 +241,7 @@ def test_flood_over_the_hub_between_two_processes(params, clean, tmp_path):
         f"plant resends {pl['sync_resends']}"
     )
     assert report["plant_still_running"]  # the flood landed inside the run
+    assert report["flood_counted_in_run"]  # and was relayed whole before the run's end
     assert fw["unknown_frames"] == n_unknown
     assert fw["bad_frames"] == n_bad
     assert pl["unknown_frames"] == n_unknown and pl["bad_frames"] == n_bad

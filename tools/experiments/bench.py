@@ -159,7 +159,7 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir) -> dict:
     from firmware.parameters import read_parm
     from plant_sim.scenario import load_scenario
     from tools.rig.closed_loop import run_in_process
-    from tools.rig.hil import prepare_params, run_hil
+    from tools.rig.hil import prepare_params
 
     tmp = None
     if out_dir is None:
@@ -210,41 +210,13 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir) -> dict:
         same = all(h["truth_identical"] for h in hubs.values())
         rt_len = max(realtime_duration, 60.0)
         rt_len = min(rt_len, sc.duration)
-        run_hil(
-            str(sc_path),
-            out_dir / "realtime",
-            realtime=True,
-            duration=rt_len,
-            gains=str(gains),
-            trace=None,
+        realtime = _realtime_run(sc_path, out_dir / "realtime", rt_len, [gains])
+        # the baseline: the loop's clock started at once, the plant process still starting
+        at_once = out_dir / "boot_wait_0.parm"
+        at_once.write_text("SCHED_BOOT_WAIT 0\n")
+        realtime["started_at_once"] = _realtime_run(
+            sc_path, out_dir / "realtime-at-once", rt_len, [gains, at_once]
         )
-        status = json.loads((out_dir / "realtime" / "firmware_status.json").read_text())
-        sched = status["scheduler"]
-        jit = sched.get("jitter") or {}
-        control = sched["tasks"]["control"]
-        realtime = {
-            "seconds": rt_len,
-            "ticks": sched["ticks"],
-            "period_us": sched["period_us"],
-            "jitter_median_us": jit.get("period_dev_median_us", math.nan),
-            "jitter_p99_us": jit.get("period_dev_p99_us", math.nan),
-            "jitter_max_us": jit.get("period_dev_max_us", math.nan),
-            "late_median_us": jit.get("late_median_us", math.nan),
-            "late_p99_us": jit.get("late_p99_us", math.nan),
-            "late_max_us": jit.get("late_max_us", math.nan),
-            "missed_deadlines": sched["missed_deadlines"],
-            "loop_overruns": sched["loop_overruns"],
-            "task_overruns": sum(t["overruns"] for t in sched["tasks"].values()),
-            "task_slips": sum(t["slips"] for t in sched["tasks"].values()),
-            "control_max_us": control["max_us"],
-            "control_max_at_s": control.get("max_at_s"),
-            "control_cpu_max_us": control.get("cpu_max_us"),
-            "control_avg_us": control["avg_us"],
-            "gc_max_us": sched["tasks"].get("gc", {}).get("max_us"),
-            "gc_avg_us": sched["tasks"].get("gc", {}).get("avg_us"),
-            "control_budget_us": control["budget_us"],
-            "load": sched["load"],
-        }
         return {
             "scenario": str(scenario),
             "duration_s": duration,
@@ -260,6 +232,40 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir) -> dict:
     finally:
         if tmp is not None:
             tmp.cleanup()
+
+
+def _realtime_run(sc_path: Path, out: Path, seconds: float, params: list[Path]) -> dict:
+    """One real-time run over the relay hub (``lta hil --realtime``) and the firmware's
+    scheduler report of it."""
+    from tools.rig.hil import run_hil
+
+    run_hil(str(sc_path), out, realtime=True, duration=seconds, gains=params, trace=None)
+    sched = json.loads((out / "firmware_status.json").read_text())["scheduler"]
+    jit = sched.get("jitter") or {}
+    control = sched["tasks"]["control"]
+    return {
+        "seconds": seconds,
+        "ticks": sched["ticks"],
+        "period_us": sched["period_us"],
+        "jitter_median_us": jit.get("period_dev_median_us", math.nan),
+        "jitter_p99_us": jit.get("period_dev_p99_us", math.nan),
+        "jitter_max_us": jit.get("period_dev_max_us", math.nan),
+        "late_median_us": jit.get("late_median_us", math.nan),
+        "late_p99_us": jit.get("late_p99_us", math.nan),
+        "late_max_us": jit.get("late_max_us", math.nan),
+        "missed_deadlines": sched["missed_deadlines"],
+        "loop_overruns": sched["loop_overruns"],
+        "task_overruns": sum(t["overruns"] for t in sched["tasks"].values()),
+        "task_slips": sum(t["slips"] for t in sched["tasks"].values()),
+        "control_max_us": control["max_us"],
+        "control_max_at_s": control.get("max_at_s"),
+        "control_cpu_max_us": control.get("cpu_max_us"),
+        "control_avg_us": control["avg_us"],
+        "gc_max_us": sched["tasks"].get("gc", {}).get("max_us"),
+        "gc_avg_us": sched["tasks"].get("gc", {}).get("avg_us"),
+        "control_budget_us": control["budget_us"],
+        "load": sched["load"],
+    }
 
 
 def _cpu_seconds(pid: int) -> float | None:
@@ -399,6 +405,26 @@ def format_loop(r: dict) -> str:
                 f"{rt['control_cpu_max_us']:.0f} us"
             ]
             if rt.get("control_cpu_max_us") is not None
+            else []
+        )
+        + (
+            [
+                "  the same, the loop's clock started at once (SCHED_BOOT_WAIT 0, the baseline):",
+                f"    overruns {b['loop_overruns'] + b['task_overruns']}, control task max "
+                f"{b['control_max_us']:.0f} us"
+                + (
+                    f" at {b['control_max_at_s']:.2f} s"
+                    if b.get("control_max_at_s") is not None
+                    else ""
+                )
+                + (
+                    f", {b['control_cpu_max_us']:.0f} us in CPU time"
+                    if b.get("control_cpu_max_us") is not None
+                    else ""
+                )
+                + f"; jitter p99 {b['jitter_p99_us']:.1f} us",
+            ]
+            if (b := rt.get("started_at_once")) is not None
             else []
         )
         + (
