@@ -126,7 +126,10 @@ def _report(answer: Answer) -> int:
 def _status(v: Vehicle, args) -> int:
     from .watch import render
 
-    v.wait(lambda: v.tm.get("SYS_STATUS") is not None and v.tm.get("ATTITUDE") is not None, 3.0)
+    # every stream the snapshot shows, once (they are sent in different ticks of the
+    # vehicle's: SYS_STATUS in does not mean the named values are)
+    shown = ("SYS_STATUS", "ATTITUDE", "NAMED_VALUE_FLOAT")
+    v.wait(lambda: all(v.tm.get(kind) is not None for kind in shown), 3.0)
     v.pump(0.3)
     snap = v.snapshot()
     print(json.dumps(snap, indent=2) if args.json else render(snap))

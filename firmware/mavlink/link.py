@@ -247,7 +247,15 @@ class MavlinkLink(Transport, CommandHandlers, ParameterProtocol, Telemetry):
                 m.signing.timestamp = stamp
                 m.signing.allow_unsigned_callback = self._allow_unsigned
 
-        self.streams = {mid: _Stream(mid, iv) for mid, iv in DEFAULT_INTERVALS_US.items()}
+        # Each stream starts one tick after the one before it: with every default interval a
+        # multiple of 10 ticks, no two streams are due in the same tick (all at once, the
+        # whole-second tick's nine cost about 1 ms of CPU and overran mavlink_tx's 2 ms in
+        # real time under load). A stream whose interval is set again starts at once.
+        tick_us = int(round(1e6 / fc.rate))
+        self.streams = {
+            mid: _Stream(mid, iv, phase_us=k * tick_us)
+            for k, (mid, iv) in enumerate(DEFAULT_INTERVALS_US.items())
+        }
         self.pending: collections.deque = collections.deque()
         # Parameter lists being sent: requester's address -> the next index of its list.
         self.param_lists: dict[tuple | None, int] = {}

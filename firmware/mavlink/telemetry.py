@@ -62,6 +62,9 @@ class _Stream:
     msg_id: int
     interval_us: int
     next_due_us: int | None = None
+    # the first send's delay after the link starts (one tick more for each stream: the
+    # streams' sends then fall in different ticks, see MavlinkLink's streams)
+    phase_us: int = 0
 
 
 class Telemetry:
@@ -72,7 +75,7 @@ class Telemetry:
             if s.interval_us <= 0:
                 continue
             if s.next_due_us is None:
-                s.next_due_us = now_us
+                s.next_due_us, s.phase_us = now_us + s.phase_us, 0
             if now_us >= s.next_due_us:
                 self._send_message(s.msg_id)
                 s.next_due_us += s.interval_us
