@@ -49,7 +49,7 @@ from .mavlink.contract import HOLD, MANUAL, MODE_NAMES, RECOVER, STANDBY, TRACK
 from .parameters import ParamStore
 from .schedule_follower import SCHEDULE_PERIOD, ScheduleFollower
 from .scheduler import Scheduler, Task
-from .setpoint_shaping import shaped_step
+from .setpoint_shaping import shaped_step, shaping_at
 from .state_layout import LINE_LENGTHS, LU0, OUTPUT_C, PHI, THETA, ZD
 from .tension_governor import TensionGovernor, hand_back
 from .turntable import TurntablePointer
@@ -231,6 +231,7 @@ class FlightController:
         self._input_vel = [self.codec.compiled[f"Winch{n}_Set_Input_Vel"] for n in (1, 2, 3)]
         self._input_vel_frames = self.codec.group_frames(self._input_vel)
         self._ramp_key = self._ceiling_key = None  # _ramp_rates', _pitch_ceiling's caches
+        self._shaping_scheduled = False  # CTL_*_HW set: _ramp_rates follows the wind
         self._tt_input_vel = self.codec.compiled[turntable_message("Set_Input_Vel")]
         self.scheduler = Scheduler(
             tasks, self.rate, exec_clock=exec_clock, record_jitter=realtime,
@@ -629,6 +630,8 @@ class FlightController:
             else:
                 step = rates[i] * self.dt
                 move = max(-step, min(step, target[i] - self.setpoint[i]))
+                if i == 0:  # kept for a limit the wind schedule may turn on mid-climb
+                    self._alt_speed = move / self.dt
             if i == 0:
                 move = self._alt_leashed(move)
                 if move == 0.0:
@@ -661,14 +664,20 @@ class FlightController:
         return move
 
     def _ramp_rates(self) -> tuple[float, float, float]:
-        """(CTL_ALT_RAMP, CTL_ATT_RAMP in rad/s twice), made again when a parameter has
-        changed (``ParamStore.version``; every call for parameters without one)."""
+        """(CTL_ALT_RAMP, the attitude ramp in rad/s twice), and the altitude acceleration
+        limit into ``_alt_accel``, both at the wind in force where the shaping is scheduled
+        (:func:`shaping_at`); made again when a parameter has changed
+        (``ParamStore.version``; every call for parameters without one) or, scheduled,
+        the wind."""
         p = self.p
         version = getattr(p, "version", None)
-        if version is None or version != self._ramp_key:
-            att = math.radians(p["CTL_ATT_RAMP"])
-            self._ramp, self._ramp_key = (p["CTL_ALT_RAMP"], att, att), version
-            self._alt_accel = p["CTL_ALT_ACC"]
+        key = (version, self.wind_f if self._shaping_scheduled else None)
+        if version is None or key != self._ramp_key:
+            self._shaping_scheduled = p["CTL_ALT_ACC_HW"] >= 0.0 or p["CTL_ATT_RAMP_HW"] >= 0.0
+            self._alt_accel, att_deg = shaping_at(p, self.wind_f)
+            att = math.radians(att_deg)
+            self._ramp = (p["CTL_ALT_RAMP"], att, att)
+            self._ramp_key = (version, self.wind_f if self._shaping_scheduled else None)
         return self._ramp
 
     def _pitch_ceiling(self) -> float:

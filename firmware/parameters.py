@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .controller import FEEDFORWARD_PARAMS
+from .setpoint_shaping import PARAMETERS as _SHAPING_PARAMETERS
 from .state_layout import N_OUT, N_STATE  # noqa: F401 (the schedule's shapes)
 from .tension_governor import PARAMETERS as _GOVERNOR_PARAMETERS
 
@@ -84,6 +85,7 @@ def _base_definitions() -> list[ParamDef]:
         d("CTL_ALT_ACC", 0.0, 0.0, 5.0, "m/s/s", "altitude set-point acceleration limit (0 off)"),
         d("CTL_ALT_LEASH", 5.0, 0.0, 100.0, "m", "altitude ramp waits beyond this lag (0 off)"),
         d("CTL_ATT_RAMP", 0.5, 0.01, 10.0, "deg/s", "pitch and roll set-point ramp rate"),
+        *(d(*row) for row in _SHAPING_PARAMETERS),  # declared beside the shaping
         d("CTL_AW_GAIN", 2.0, 0.0, 100.0, "1/s", "anti-windup back-calculation gain"),
         *(d(*row) for row in FEEDFORWARD_PARAMS),  # declared beside the law
         d("ENV_ALT_MIN", 20.0, 1.0, 2000.0, "m", "lowest altitude set-point accepted"),

@@ -37,6 +37,47 @@ from __future__ import annotations
 
 import math
 
+from .wind_schedule import high_wind_blend
+
+#: The shaping's wind schedule, declared beside it (name, default, min, max, unit, text):
+#: CTL_ALT_ACC and CTL_ATT_RAMP hold up to CTL_HW_FROM, the _HW values from CTL_HW_FULL on,
+#: linear between (:func:`shaping_at`). A negative _HW value (the default, -1) is "the
+#: same as the low-wind one": no schedule, the firmware as before. Why a schedule: at low
+#: wind the shroud follows a step at full ramp rate without saturating its winches, at
+#: high wind the stiffer tethers make the same ramp overshoot (the step test of ``lta
+#: compare-designs --setpoint-path firmware``, tools/design/results/compare/shaping/).
+PARAMETERS = (
+    ("CTL_ALT_ACC_HW", -1.0, -1.0, 5.0, "m/s/s",
+     "altitude set-point acceleration limit at high wind; < 0: as CTL_ALT_ACC"),
+    ("CTL_ATT_RAMP_HW", -1.0, -1.0, 10.0, "deg/s",
+     "pitch and roll set-point ramp rate at high wind; < 0: as CTL_ATT_RAMP"),
+    ("CTL_HW_FROM", 12.5, 0.0, 40.0, "m/s", "wind above which the set-point shaping moves"),
+    ("CTL_HW_FULL", 15.0, 0.1, 40.0, "m/s", "wind from which the shaping is the _HW values"),
+)  # fmt: skip
+
+
+def shaping_at(p, wind: float | None) -> tuple[float, float]:
+    """(altitude acceleration limit m/s^2, attitude ramp rate deg/s) at the mean wind
+    ``wind`` (m/s; None: no reading yet, the low-wind values) of a parameter set ``p``
+    (``CTL_ALT_ACC``, ``CTL_ATT_RAMP`` and the schedule of :data:`PARAMETERS`).
+
+    Examples
+    --------
+    >>> p = {"CTL_ALT_ACC": 0.0, "CTL_ATT_RAMP": 1.0, "CTL_ALT_ACC_HW": 0.15,
+    ...      "CTL_ATT_RAMP_HW": 0.75, "CTL_HW_FROM": 12.5, "CTL_HW_FULL": 15.0}
+    >>> shaping_at(p, 13.75)
+    (0.075, 0.875)
+    """
+    acc, ramp = p["CTL_ALT_ACC"], p["CTL_ATT_RAMP"]
+    acc_hw, ramp_hw = p["CTL_ALT_ACC_HW"], p["CTL_ATT_RAMP_HW"]
+    if acc_hw < 0.0 and ramp_hw < 0.0:
+        return acc, ramp
+    lo, hi = p["CTL_HW_FROM"], p["CTL_HW_FULL"]
+    return (
+        acc if acc_hw < 0.0 else high_wind_blend(acc, acc_hw, wind, lo, hi),
+        ramp if ramp_hw < 0.0 else high_wind_blend(ramp, ramp_hw, wind, lo, hi),
+    )
+
 
 def shaped_step(position: float, speed: float, target: float, speed_max: float,
                 accel_max: float, dt: float) -> tuple[float, float]:  # fmt: skip
@@ -84,4 +125,4 @@ def shaped_step(position: float, speed: float, target: float, speed_max: float,
     return move, speed
 
 
-__all__ = ["shaped_step"]
+__all__ = ["PARAMETERS", "shaped_step", "shaping_at"]

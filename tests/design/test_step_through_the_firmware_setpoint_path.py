@@ -6,16 +6,20 @@ CTL_ATT_RAMP: 5 deg in 10 s; the altitude from rest at CTL_ALT_ACC with no cruis
 without a path the set-points step (the paper's test, as before)."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from firmware.parameters import BY_NAME, read_parm
+from firmware.setpoint_shaping import shaping_at
 from plant_sim.trim import trim
 from tools.design.envelope_design import flight_settings, split_lqi_design
 from tools.design.linearise import linearise
 from tools.design.nonlinear_check import SetpointPath, StepScenario, closed_loop_nonlinear
 
 WIND = 12.5
+SHAPING_LAYER = Path(__file__).parents[2] / "tools/design/results/compare/shaping/step_shaping.parm"
 
 
 @pytest.fixture(scope="module")
@@ -31,6 +35,19 @@ def test_path_of_a_split_design_is_the_firmware_parameters_it_is_flown_with(desi
     assert p.att_rate == pytest.approx(math.radians(0.5))
     # a value the set does not hold is the firmware's default
     assert SetpointPath.from_params({}).alt_accel == 0.0
+
+
+def test_path_of_a_shaping_scheduled_on_the_wind_is_the_blend_at_the_steps_wind():
+    layer = read_parm(SHAPING_LAYER)
+    low, mid, high = (SetpointPath.from_params(layer, w) for w in (8.0, 13.75, 20.0))
+    # by hand from the layer: (0, 1 deg/s) to 12.5 m/s, (0.15, 0.75 deg/s) from 15
+    assert (low.alt_accel, mid.alt_accel, high.alt_accel) == pytest.approx((0.0, 0.075, 0.15))
+    assert np.degrees([low.att_rate, mid.att_rate, high.att_rate]) == pytest.approx(
+        [1.0, 0.875, 0.75]
+    )
+    # the same as the firmware's own (one source: firmware.setpoint_shaping.shaping_at)
+    p = {**{n: BY_NAME[n].default for n in BY_NAME}, **layer}
+    assert (mid.alt_accel, math.degrees(mid.att_rate)) == pytest.approx(shaping_at(p, 13.75))
 
 
 def test_setpoints_follow_the_ramps_and_the_metrics_start_at_the_step(design, vehicle):

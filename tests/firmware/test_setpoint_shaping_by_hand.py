@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from test_resume_and_ramp_stay_within_reach import _ramp, fc  # noqa: F401 (the fixture)
 
-from firmware.setpoint_shaping import shaped_step
+from firmware.parameters import BY_NAME
+from firmware.setpoint_shaping import shaped_step, shaping_at
 from firmware.state_layout import ZD
 
 DT = 0.01
@@ -108,3 +109,52 @@ def test_firmware_eases_the_climb_in_and_lands_on_the_target(fc):  # noqa: F811
     # a bad value is refused, naming the parameter, and not applied
     assert "CTL_ALT_ACC" in fc.p.set("CTL_ALT_ACC", -1.0)
     assert fc.p["CTL_ALT_ACC"] == 0.03
+
+
+# The shaping scheduled on the wind (CTL_ALT_ACC_HW, CTL_ATT_RAMP_HW over CTL_HW_FROM-FULL)
+SCHEDULE = {"CTL_ALT_ACC": 0.0, "CTL_ATT_RAMP": 1.0, "CTL_ALT_ACC_HW": 0.15,
+            "CTL_ATT_RAMP_HW": 0.75, "CTL_HW_FROM": 12.5, "CTL_HW_FULL": 15.0}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "wind, acc, ramp",
+    [
+        (None, 0.0, 1.0),  # no wind reading yet: the low-wind values
+        (4.0, 0.0, 1.0),
+        (12.5, 0.0, 1.0),
+        (13.0, 0.03, 0.95),  # a fifth of the way: 0.15 / 5, 1 - 0.25 / 5
+        (15.0, 0.15, 0.75),
+        (25.0, 0.15, 0.75),
+    ],
+)
+def test_shaping_by_hand_over_the_wind(wind, acc, ramp):
+    assert shaping_at(SCHEDULE, wind) == pytest.approx((acc, ramp), abs=1e-15)
+
+
+def test_shaping_unscheduled_by_default_is_the_low_wind_values_at_every_wind():
+    p = {name: float(BY_NAME[name].default) for name in SCHEDULE}
+    assert p["CTL_ALT_ACC_HW"] < 0 and p["CTL_ATT_RAMP_HW"] < 0
+    for wind in (None, 4.0, 14.0, 30.0):
+        assert shaping_at(p, wind) == (p["CTL_ALT_ACC"], p["CTL_ATT_RAMP"])
+    # one of the two scheduled, the other kept
+    assert shaping_at({**p, "CTL_ATT_RAMP_HW": 2.0}, 30.0) == (p["CTL_ALT_ACC"], 2.0)
+
+
+def test_firmware_follows_the_shaping_schedule_as_the_wind_changes(fc):  # noqa: F811
+    fc.p.set("CTL_ALT_LEASH", 0.0)
+    for name, v in SCHEDULE.items():
+        assert fc.p.set(name, v) is None
+    fc.x_est[ZD] = -150.0
+    fc.setpoint = [150.0, math.radians(6.0), 0.0]
+    fc.target = (160.0, math.radians(6.5), 0.0)  # under the pitch ceiling at 16 m/s
+    fc.wind_f = 8.0  # low wind: full-rate climb, 1 deg/s
+    _ramp(fc, 0.01)
+    assert fc.setpoint_rate[0] == pytest.approx(fc.p["CTL_ALT_RAMP"])
+    assert math.degrees(fc.setpoint_rate[1]) == pytest.approx(1.0)
+    fc.wind_f = 16.0  # high wind mid-climb: the speed sheds at 0.15 m/s^2 a period at most
+    _ramp(fc, 0.01)
+    assert math.degrees(fc.setpoint_rate[1]) == pytest.approx(0.75)
+    assert fc.p["CTL_ALT_RAMP"] - fc.setpoint_rate[0] <= 0.15 * fc.dt * 1.000001
+    # a bad value is refused, naming the parameter, and not applied
+    assert "CTL_ALT_ACC_HW" in fc.p.set("CTL_ALT_ACC_HW", 9.0)
+    assert fc.p["CTL_ALT_ACC_HW"] == 0.15

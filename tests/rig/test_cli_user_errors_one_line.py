@@ -118,6 +118,10 @@ BAD_RUNS = [
         ["turbulence", "--gains", "{junk}", "--out", "{dir}/turb", "--minutes", "0.1"],
         "unknown parameter",
     ),
+    (
+        ["compare-designs", "--params", "{junk}", "--out", "{dir}/cmp", "--turb-minutes", "0"],
+        "unknown parameter",
+    ),
     (["demo", "--scenario", "{toml}", "--out", "{dir}/demo"], "TOML"),
     (["gs", "run", "{toml}", "--connect", "udpin:127.0.0.1:1"], "TOML"),
     (["bench", "nothing"], "nothing"),

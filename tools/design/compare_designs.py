@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware.parameters import write_parm
+from firmware.parameters import read_layers, write_parm
 from plant_sim.vehicle import load_vehicle
 from tools.cli_args import positive_float
 from tools.design.control_design import DesignError
@@ -98,26 +98,32 @@ def schedules(design: str, vehicle, winds, split_table=None) -> tuple[list, list
     return s, s
 
 
-def gains_file(designs, path: Path, title: str, alt_accel: float = SPLIT_ALT_ACC) -> Path:
+def gains_file(designs, path: Path, title: str, alt_accel: float = SPLIT_ALT_ACC,
+               layers: dict | None = None) -> Path:  # fmt: skip
     """The firmware's parameter file of a schedule (roll enabled: a point without roll has
-    a zero roll column)."""
+    a zero roll column), with the ``--params`` ``layers`` over it."""
     params = schedule_params(designs)
     params["CTL_ENABLE_ROLL"] = 1.0
     # the anemometer feed-forward the design was made for (0: off, the law unchanged)
     params["CTL_WIND_FF"] = float(designs[0].extra.get("wind_ff", 0.0))
     params.update(flight_settings(designs[0], alt_accel))  # and the rest it is flown with
+    params.update(layers or {})
     write_parm(path, params, title)
     return path
 
 
 def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, out: Path,
                setpoint_path: str = "step", alt_accel: float = SPLIT_ALT_ACC,
-               split_table=None) -> dict:  # fmt: skip
+               split_table=None, layers: dict | None = None) -> dict:  # fmt: skip
     t0 = time.perf_counter()
     step_s, flight_s = schedules(design, vehicle, winds, split_table)
-    # "firmware": the steps flown through the set-point path the design is flown with
-    path = (SetpointPath.from_params(flight_settings(step_s[0], alt_accel))
-            if setpoint_path == "firmware" else None)  # fmt: skip
+    # "firmware": the steps flown through the set-point path the design is flown with (the
+    # ``--params`` layers over it), at each step's wind (the shaping may be scheduled on it)
+    settings = {**flight_settings(step_s[0], alt_accel), **(layers or {})}
+
+    def path_at(w):
+        return SetpointPath.from_params(settings, w) if setpoint_path == "firmware" else None
+
     res = {"design": design, "points": [], "step": [], "turbulence": []}
     # per wind: the slowest decay over the schedule's points there (every pitch layer and
     # the pitch half-way between layers, for a schedule over wind and pitch)
@@ -136,7 +142,7 @@ def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, o
         for p, d in zip(res["points"], step_s, strict=True):
             p["decay_step_schedule_per_s"] = closed_loop_decay(d)
     for w in winds:
-        r = run_wind(w, step_s, vehicle, setpoint_path=path)
+        r = run_wind(w, step_s, vehicle, setpoint_path=path_at(w))
         res["step"].append({k: v for k, v in r.items() if k not in ("why",)})
         _stderr(f"compare: {design} step {w:g} m/s {'PASS' if r['pass'] else 'FAIL'} "
                 f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
@@ -145,7 +151,8 @@ def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, o
 
         ddir = out / design
         ddir.mkdir(parents=True, exist_ok=True)
-        g = gains_file(flight_s, ddir / "gains.parm", f"lta compare-designs: {design}", alt_accel)
+        g = gains_file(flight_s, ddir / "gains.parm", f"lta compare-designs: {design}", alt_accel,
+                       layers)  # fmt: skip
         for seed in seeds:
             sdir = ddir / f"seed_{seed}"
             rows = run_sweep(turb_winds, scale, minutes, seed, sdir, str(g))
@@ -311,6 +318,7 @@ def run(args) -> int:
         raise DesignError(f"--turb-winds {missing[0]:g} m/s is not among --winds")
     vehicle = load_vehicle(args.vehicle)
     split_table = load_split_tuning(args.split_tuning) if args.split_tuning else None
+    layers = read_layers(args.params, require=False) if args.params else {}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results, failed = [], {}
@@ -318,7 +326,7 @@ def run(args) -> int:
         try:
             res = run_design(d, vehicle, winds, turb_winds, args.turb_minutes, args.seeds,
                              args.scale, out, args.setpoint_path, args.alt_acc,
-                             split_table)  # fmt: skip
+                             split_table, layers)  # fmt: skip
         except DesignError as exc:  # a design this vehicle does not admit: said, not hidden
             failed[d] = str(exc)
             _stderr(f"compare: {d}: no design on this vehicle: {exc}")
@@ -389,6 +397,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--scale", type=float, default=1.0, help="Dryden turbulence scale")
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
     add_split_arguments(p, setpoint_path=True)
+    p.add_argument("--params", action="append", default=None, metavar="FILE",
+                   help="a .parm layer over each design's flight settings (repeatable): the "
+                        "firmware path's shaping (e.g. CTL_*_HW) and the turbulence "
+                        "flights' parameters")  # fmt: skip
     p.set_defaults(func=run)
     return p
 

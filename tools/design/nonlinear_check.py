@@ -55,7 +55,8 @@ from firmware.controller import MultivariablePI, lowpass_coefficient, wind_feedf
 from firmware.gain_schedule import GainSchedule
 from firmware.parameters import BY_NAME
 from firmware.schedule_follower import SCHEDULE_PERIOD, WIND_FILTER_TC, ScheduleFollower
-from firmware.setpoint_shaping import shaped_step
+from firmware.setpoint_shaping import PARAMETERS as SHAPING_PARAMETERS
+from firmware.setpoint_shaping import shaped_step, shaping_at
 from firmware.state_layout import OUTPUT_C  # (altitude, pitch, roll) = (-z, theta, phi)
 from plant_sim.dynamics import body_loads, derivative, make_workspace
 from plant_sim.integrator import DEFAULT_STEP, rk4_step_into
@@ -134,9 +135,11 @@ class SetpointPath:
     ref_ff: float = 0.0
 
     @classmethod
-    def from_params(cls, values: dict | None = None) -> SetpointPath:
+    def from_params(cls, values: dict | None = None, wind: float | None = None) -> SetpointPath:
         """The path of a parameter set (CTL_ALT_RAMP, CTL_ATT_RAMP deg/s, CTL_ALT_ACC,
-        CTL_ALT_LEASH, CTL_REF_FF), the firmware's defaults for what it does not hold."""
+        CTL_ALT_LEASH, CTL_REF_FF and the shaping's wind schedule, CTL_*_HW, at the mean
+        wind ``wind`` m/s, as the firmware's ``shaping_at``), the firmware's defaults for
+        what it does not hold."""
         v = {
             name: float(BY_NAME[name].default)
             for name in (
@@ -145,11 +148,13 @@ class SetpointPath:
                 "CTL_ALT_ACC",
                 "CTL_ALT_LEASH",
                 "CTL_REF_FF",
+                *(row[0] for row in SHAPING_PARAMETERS),
             )
         }
         v.update({k: float(x) for k, x in (values or {}).items() if k in v})
-        return cls(v["CTL_ALT_RAMP"], math.radians(v["CTL_ATT_RAMP"]), v["CTL_ALT_ACC"],
-                   v["CTL_ALT_LEASH"], v["CTL_REF_FF"])  # fmt: skip
+        alt_accel, att_ramp = shaping_at(v, wind)
+        return cls(v["CTL_ALT_RAMP"], math.radians(att_ramp), alt_accel, v["CTL_ALT_LEASH"],
+                   v["CTL_REF_FF"])  # fmt: skip
 
     def step(self, sp, speed: float, goal, altitude: float, dt: float):
         """One period: the set-point ``sp`` (3,) moved toward ``goal`` in place; returns
@@ -162,6 +167,8 @@ class SetpointPath:
             else:
                 lim = (self.alt_rate if i == 0 else self.att_rate) * dt
                 move = max(-lim, min(lim, goal[i] - sp[i]))
+                if i == 0:
+                    speed = move / dt  # as the firmware keeps it (_ramp_setpoint)
             if i == 0 and self.leash > 0.0 and move != 0.0:
                 lag = sp[0] - altitude
                 if lag * move > 0.0 and abs(lag) > self.leash:
