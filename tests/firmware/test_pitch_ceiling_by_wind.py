@@ -16,6 +16,7 @@ from rig_files import DATA, fly_in_process, scenario_data, session_params
 from firmware.flight_controller import FlightController, pitch_ceiling
 from firmware.parameters import ParamStore
 from firmware.schedule_follower import ScheduleFollower
+from firmware.setpoint_shaping import shaping_at
 from tools.experiments.run_metrics import read_truth
 
 
@@ -67,17 +68,24 @@ def test_cached_ceiling_and_ramp_rates_follow_the_wind_and_every_parameter_chang
     fc = FlightController.__new__(FlightController)
     fc.follower = ScheduleFollower(schedule=None)
     fc.p, fc._ramp_key, fc._ceiling_key = ParamStore(), None, None
+    fc._shaping_scheduled = False
     for name, value, wind in [
         (None, None, None), (None, None, 12.0), (None, None, 12.0), ("ENV_PITCH_HW", 3.0, 12.0),
         (None, None, 16.5), ("ENV_HW_FULL", 20.0, 16.5), ("CTL_ATT_RAMP", 0.7, 16.5),
         ("CTL_ALT_RAMP", 0.3, None),
+        # the shaping scheduled on the wind: the ramp follows the wind alone as well
+        ("CTL_ATT_RAMP_HW", 0.3, 12.0), (None, None, 13.75), (None, None, 16.5),
+        ("CTL_ALT_ACC_HW", 0.2, 16.5), (None, None, 13.0), ("CTL_HW_FULL", 20.0, 13.0),
     ]:  # fmt: skip
         if name is not None:
             assert fc.p.set(name, value) is None
         fc.wind_f = wind
         assert fc._pitch_ceiling() == pitch_ceiling(fc.p, wind)
-        att = math.radians(fc.p["CTL_ATT_RAMP"])
+        acc, att_deg = shaping_at(fc.p, wind)
+        att = math.radians(att_deg)
         assert fc._ramp_rates() == (fc.p["CTL_ALT_RAMP"], att, att)
+        assert fc._alt_accel == acc
+    assert math.degrees(att) == pytest.approx(0.7 + (0.3 - 0.7) * 0.5 / 7.5)  # by hand
 
 
 def _fly(out, gains, extra=None):
