@@ -36,6 +36,8 @@ import numpy as np
 import pytest
 from gs_rig import REPO, SCENARIO, free_udp_port
 
+from firmware.can.database import load_database
+from firmware.can.transport import open_bus
 from firmware.flight_controller import FlightController
 from firmware.mavlink.link import MavlinkLink
 from firmware.parameters import read_parm
@@ -134,6 +136,23 @@ def _wait_bound(port: int, proc, timeout_s: float = 60.0) -> None:
                 return
         time.sleep(0.05)
     raise AssertionError(f"nothing bound UDP port {port} within {timeout_s:g} s")
+
+
+def _wait_ticking(hub_spec: str, proc, timeout_s: float = 60.0) -> None:
+    """Until the firmware's real-time loop runs (its clock starts at the bus's first frame,
+    SCHED_BOOT_WAIT): its first winch command is on the bus."""
+    command = load_database().get_message_by_name("Winch1_Set_Input_Vel").frame_id
+    bus = open_bus(hub_spec)
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout_s:
+            assert proc.poll() is None, "the firmware exited before its loop started"
+            m = bus.recv(0.5)
+            if m is not None and m.arbitration_id == command and not m.is_extended_id:
+                return
+    finally:
+        bus.shutdown()
+    raise AssertionError(f"no winch command on the bus within {timeout_s:g} s")
 
 
 def test_flood_of_bad_and_valid_packets_in_lockstep(tmp_path):
@@ -253,6 +272,7 @@ def test_loop_rate_holds_in_real_time_under_flood(tmp_path):
         )  # fmt: skip
         try:
             _wait_bound(port, fw)  # a loaded machine starts the firmware late
+            _wait_ticking(hub.spec, fw)  # and the plant: the loop's clock waits for it
             time.sleep(0.5)
             flood = subprocess.run(
                 [sys.executable, *FLOOD, str(port), "3.0"],
