@@ -63,6 +63,25 @@ ROLL_LEVEL_TOL = math.radians(0.5)
 PITCH_LIMIT_HYST = math.radians(0.5)  # the "limit lifted" notice waits for this much room
 
 
+def line_speed_limit(p, wind: float | None) -> float:
+    """The control law's winch line speed limit (m/s) at a mean wind (m/s).
+
+    WNCH_SPD_MAX, or with WNCH_SPD_LW >= 0: WNCH_SPD_LW up to WNCH_LW_FROM (and before the
+    first anemometer frame), rising linearly to WNCH_SPD_MAX at WNCH_LW_FULL, never above
+    it, nor below 0.05 m/s (WNCH_SPD_MAX's own floor). Why: a lift-dominated shroud at the
+    envelope's bottom (bat_paper at 4 m/s, its lift transition) loses its lines' tension
+    in the lulls to the law's own full-speed line motion; with the lines moved at 0.2 m/s
+    it keeps them taut (``tools/experiments/results/turbulence/envelope/README.md``).
+    Failsafe actions and manual speeds are not this limit's.
+    """
+    top = p["WNCH_SPD_MAX"]
+    low = p["WNCH_SPD_LW"]
+    if low < 0.0:
+        return top
+    low = max(low, 0.05)
+    return min(top, high_wind_blend(low, top, wind, p["WNCH_LW_FROM"], p["WNCH_LW_FULL"]))
+
+
 def pitch_ceiling(p, wind: float | None) -> float:
     """Highest pitch (rad) the set-point ramp may follow at a mean wind (m/s).
 
@@ -565,6 +584,8 @@ class FlightController:
         elif self.mode in (HOLD, TRACK, RECOVER) and self.armed:
             self._ramp_setpoint()
             x_ctl = self.est.in_base_frame(self.x_est)  # the gains' axes: the base's
+            if self.p["WNCH_SPD_LW"] >= 0.0:  # the law's limit scheduled on the wind
+                self._apply_speed_limit()
             if self.ctl._ref_feedforward:  # a ramp is the feed-forward's (controller)
                 for i, rate in enumerate(self.setpoint_rate):
                     self.ctl.hold_integral(i, rate != 0.0)
@@ -679,6 +700,15 @@ class FlightController:
             self._ramp = (p["CTL_ALT_RAMP"], att, att)
             self._ramp_key = (version, self.wind_f if self._shaping_scheduled else None)
         return self._ramp
+
+    def _apply_speed_limit(self) -> None:
+        """The law's and the governor's line speed limit at the wind in force
+        (:func:`line_speed_limit`), set again when it has changed."""
+        c = self.ctl
+        limit = c.dtype.type(line_speed_limit(self.p, self.wind_f))
+        if limit != c.speed_limit:
+            c.speed_limit = limit
+            self.governor.speed_limit = self.governor.dtype.type(limit)
 
     def _pitch_ceiling(self) -> float:
         """:func:`pitch_ceiling` at the wind in force, made again when the wind or a
@@ -1062,9 +1092,10 @@ class FlightController:
         """A parameter was changed by the operator: apply what can change in flight; say
         what only takes effect at the next start."""
         p = self.p
-        if name.startswith("TG_") or name == "WNCH_SPD_MAX":
+        # (a low-wind limit, WNCH_SPD_LW >= 0, is set again over these at the next tick)
+        if name.startswith("TG_") or name in ("WNCH_SPD_MAX", "WNCH_SPD_LW"):
             self.governor = TensionGovernor.from_params(p, self.dt)
-        if name in ("WNCH_SPD_MAX", "WNCH_ACC_MAX", "CTL_AW_GAIN"):
+        if name in ("WNCH_SPD_MAX", "WNCH_SPD_LW", "WNCH_ACC_MAX", "CTL_AW_GAIN"):
             c = self.ctl
             c.speed_limit = c.dtype.type(p["WNCH_SPD_MAX"])
             c.accel_limit = c.dtype.type(p["WNCH_ACC_MAX"])
