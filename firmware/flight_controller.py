@@ -14,8 +14,10 @@ dock altitude).
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import csv
+import operator
 import gc
 import logging
 import math
@@ -25,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .can.codegen import compile_frames_unpack
 from .can.database import (
     AXIS_STATE_CLOSED_LOOP_CONTROL,
     AXIS_STATE_IDLE,
@@ -86,6 +89,10 @@ FRAME_SOURCE = {
 CLEAR_RETRY_US = 500_000  # a drive's error is cleared at most every 0.5 s
 TURNTABLE_RATE_HZ = 10.0  # the base turns at a few deg/s: 10 Hz is plenty
 GC_RATE_HZ = 1.0  # the loop's garbage collection: a slow slot, as a firmware's idle task
+#: Kinds of run of frames (ids in order) whose decoders ``on_frames`` keeps: a clean
+#: bus has two (a period's frames, with and without the 10 Hz ones)
+RUN_DECODERS_MAX = 64
+_arbitration_id = operator.attrgetter("arbitration_id")
 #: One row of ``firmware_log.csv`` in one formatting operation: exactly the bytes
 #: ``csv.writer`` wrote for the row of ``f"{v:.4f}"``-style strings and the mode and armed
 #: integers (no field needs quoting; the writer's line end is "\r\n").
@@ -228,6 +235,13 @@ class FlightController:
         self.sensor_why: dict[str, str] = {}  # why a sensor input is failing, for the events
         self._last_bytes: dict[str, tuple[bytes, int]] = {}  # freeze check
         self._dispatch = self._dispatch_table()
+        # frame id -> compiled message where the id is one message's alone, for the paths
+        # of a run of frames (on_frames)
+        ids = collections.Counter(mc.frame_id for mc in self.codec.compiled.values())
+        self._by_arbitration_id = {
+            mc.frame_id: mc for mc in self.codec.compiled.values() if ids[mc.frame_id] == 1
+        }
+        self._run_decoders: dict[tuple, object] = {}  # ids of a run -> on_frames' decoder
         self._input_vel = [self.codec.compiled[f"Winch{n}_Set_Input_Vel"] for n in (1, 2, 3)]
         self._input_vel_frames = self.codec.group_frames(self._input_vel)
         self._ramp_key = self._ceiling_key = None  # _ramp_rates', _pitch_ceiling's caches
@@ -355,9 +369,9 @@ class FlightController:
                                   self.commands)  # fmt: skip
 
     # ------------------------------------------------------------------ CAN input
-    def _dispatch_table(self) -> dict:
-        """Frame id -> (compiled message, handler, freeze-checked): one lookup a frame.
-        A handler takes (t_us, values in the DBC's signal order)."""
+    def _frame_handlers(self) -> dict:
+        """Message name -> its handler ``handler(t_us, values in the DBC's signal order)``
+        (the vehicle's frames; :meth:`_ignore` for those the firmware has no use for)."""
         est, d2r = self.est, math.pi / 180.0
         handlers = {
             "IMU_Attitude": lambda t, v: est.on_attitude(t, v[0] * d2r, v[1] * d2r, v[2] * d2r),
@@ -378,64 +392,90 @@ class FlightController:
             t, v[0], v[1]
         )
         handlers[turntable_message("Heartbeat")] = self._on_turntable_heartbeat
+        return handlers
+
+    def _dispatch_table(self) -> dict:
+        """(frame id, extended) -> (the message's path, its length, its ``unpack``): one
+        lookup a frame. The path is ``path(msg, values)`` (``values`` the ``unpack`` of
+        the frame's data), :meth:`_compile_frame_code` of the one message."""
+        self._handlers = self._frame_handlers()
         table = {}
-        for name, mc in self.codec.compiled.items():
-            h = handlers.get(name, self._ignore)
-            path = self._frame_path(mc, h, name in FREEZE_CHECKED)
-            table[(mc.frame_id, mc.is_extended)] = (path, mc.length)
+        for mc in self.codec.compiled.values():
+            path = self._compile_frame_code([mc], run=False)
+            table[(mc.frame_id, mc.is_extended)] = (path, mc.length, mc.unpack)
         return table
 
-    def _frame_path(self, mc, handler, frozen_check: bool):
-        """The whole per-frame path of one message, made once: decode, then the sync, the
-        link-cut switch, or (the vehicle's frames) the range and freeze checks, the
-        failsafes' frame hook and the handler."""
-        unpack, name = mc.unpack, mc.name
+    def _compile_frame_code(self, codecs, run: bool):
+        """Generate the firmware's path of frames of the messages ``codecs``, in order:
+        each message's block (:meth:`_frame_block`) after the other.
+
+        ``run`` False (one message): ``path(msg, values)`` for a frame already checked
+        and decoded (:meth:`on_frame`). ``run`` True: ``run(frames) -> bool`` for a run
+        of frames of exactly those messages, checked and decoded by one generated codec
+        call (:func:`~firmware.can.codegen.compile_frames_unpack`), counted, then each
+        frame's block; False, with nothing done, if the run is not exactly such frames.
+        Both are made from the same blocks, so a frame does the same whichever way it
+        comes (the per-frame path of the hubs and the real-time loop, or a period's
+        frames drained at once in process)."""
+        scope = {
+            "self": self, "_monotonic": time.monotonic, "plausible": self._plausible,
+            "last_bytes": self._last_bytes, "why": self.sensor_why,
+        }  # fmt: skip
+        n = len(codecs)
+        if run:
+            scope["unpack_frames"] = compile_frames_unpack(codecs)[0]
+            lines = ["def run(frames):", "    decoded = unpack_frames(frames)",
+                     "    if decoded is None:", "        return False"]  # fmt: skip
+            if n:
+                lines += [f"    {', '.join(f'f{i}' for i in range(n))}, = frames",
+                          f"    {', '.join(f'v{i}' for i in range(n))}, = decoded"]  # fmt: skip
+            # counted at once: nothing reads the count while a run is handled
+            lines.append(f"    self.counters.frames += {n}")
+        else:
+            lines = ["def path(f0, v0):"]
+        for i, mc in enumerate(codecs):
+            lines.append(f"    # {mc.name}")
+            lines += [f"    {line}" for line in self._frame_block(i, mc, scope)]
+        lines.append("    return True" if run else "    return None")
+        source = "\n".join(lines) + "\n"
+        names = "+".join(mc.name for mc in codecs)
+        exec(compile(source, f"<firmware frames {names}>", "exec"), scope)  # noqa: S102
+        return scope["run" if run else "path"]
+
+    def _frame_block(self, i: int, mc, scope: dict) -> list[str]:
+        """The statements that handle frame ``f{i}`` of message ``mc``, its values the
+        tuple ``v{i}`` (the objects they name put into ``scope``): the sync, the link-cut
+        switch, or (the vehicle's frames) the range and freeze checks, the failsafes'
+        frame hook and the handler."""
+        name = mc.name
         if name == "Plant_Sync":
-
-            def sync(msg):
-                values = unpack(msg.data)
-                if not self.realtime:
-                    self.on_sync(int(values[0]), int(values[1]))
-
-            return sync
+            return ["if not self.realtime:", f"    self.on_sync(int(v{i}[0]), int(v{i}[1]))"]
         if name == "Rig_Link_Cut":
-
-            def link_cut(msg):
-                values = unpack(msg.data)
-                if self.mavlink is not None:
-                    self.mavlink.set_cut(bool(values[0]))
-
-            return link_cut
-        hook = self.fs.vehicle_frame_hook(name)
-        if not frozen_check:
-
-            def vehicle(msg):
-                values = unpack(msg.data)
-                t = self.now_us if not self.realtime else int(time.monotonic() * 1e6)
-                hook(t)
-                handler(t, values)
-
-            return vehicle
-        plausible, in_range = self._plausible, mc.in_range_values
-        source, last_bytes, why = FRAME_SOURCE.get(name), self._last_bytes, self.sensor_why
-
-        def sensor(msg):
-            data = msg.data
-            values = unpack(data)
-            t = self.now_us if not self.realtime else int(time.monotonic() * 1e6)
-            data = bytes(data)
-            last = last_bytes.get(name)
-            if (last is not None and last[0] == data) or not in_range(*values):
-                if not plausible(mc, values, data, t):  # the whole check, and its counts
-                    return
-            else:  # what _plausible does for a frame in range and with new bytes
-                last_bytes[name] = (data, t)
-                if source:
-                    why[source] = "silent"
-            hook(t)
-            handler(t, values)
-
-        return sensor
+            return ["if self.mavlink is not None:", f"    self.mavlink.set_cut(bool(v{i}[0]))"]
+        scope[f"hook{i}"] = self.fs.vehicle_frame_hook(name)
+        scope[f"handler{i}"] = self._handlers.get(name, self._ignore)
+        lines = ["t = self.now_us if not self.realtime else int(_monotonic() * 1e6)"]
+        handle = [f"hook{i}(t)", f"handler{i}(t, v{i})"]
+        if name not in FREEZE_CHECKED:
+            return lines + handle
+        scope[f"mc{i}"] = mc
+        ranges = []
+        for j, (lo, hi) in enumerate(zip(mc.minimum, mc.maximum, strict=True)):
+            scope[f"_lo{i}_{j}"], scope[f"_hi{i}_{j}"] = lo, hi
+            ranges.append(f"_lo{i}_{j} <= v{i}[{j}] <= _hi{i}_{j}")  # the codec's in_range
+        source = FRAME_SOURCE.get(name)
+        lines += [
+            f"data = bytes(f{i}.data)",
+            f"last = last_bytes.get({name!r})",
+            f"if (last is not None and last[0] == data) or not ({' and '.join(ranges) or 'True'}):",
+            f"    if plausible(mc{i}, v{i}, data, t):  # the whole check, and its counts",
+            *(f"        {line}" for line in handle),
+            "else:  # what _plausible does for a frame in range and with new bytes",
+            f"    last_bytes[{name!r}] = (data, t)",
+        ]
+        if source:
+            lines.append(f"    why[{source!r}] = 'silent'")
+        return lines + [f"    {line}" for line in handle]
 
     @staticmethod
     def _ignore(t_us: int, values) -> None:
@@ -458,11 +498,20 @@ class FlightController:
                 self.counters.bad_frames += 1
                 self.fs.on_junk_frame()
                 return
-        entry[0](msg)
+        entry[0](msg, entry[2](msg.data))
 
     def on_frames(self, frames) -> None:
         """:meth:`on_frame` of each of ``frames`` in order (a period's, drained at once):
-        the same checks and paths, with the per-frame lookups made once for the lot."""
+        the same checks and paths. A run of frames seen before (the same ids in the same
+        order: a control period's) is checked and decoded by one generated call
+        (:meth:`_run_decoder`), then each frame takes its message's path; a run with a
+        frame that is not exactly its message's (junk, a wrong length) goes frame by
+        frame, as does every run once :data:`RUN_DECODERS_MAX` kinds are kept."""
+        decoder = self._run_decoders.get(tuple(map(_arbitration_id, frames)))
+        if decoder is None:
+            decoder = self._run_decoder(frames)
+        if decoder and decoder(frames):
+            return
         counters, get = self.counters, self._dispatch.get
         for msg in frames:
             counters.frames += 1
@@ -474,7 +523,23 @@ class FlightController:
                 counters.frames -= 1  # on_frame counts it again
                 self.on_frame(msg)
                 continue
-            entry[0](msg)
+            entry[0](msg, entry[2](msg.data))
+
+    def _run_decoder(self, frames):
+        """The generated path of a run of frames with the ids of ``frames``
+        (:meth:`_compile_frame_code`), kept by their ids; False (kept too) where an id is
+        not one message's alone (unknown, or both a standard and an extended message's).
+        Nothing is made or kept once :data:`RUN_DECODERS_MAX` runs are: a faulty bus's
+        runs are many and seldom seen twice, and go frame by frame."""
+        if len(self._run_decoders) >= RUN_DECODERS_MAX:
+            return False
+        ids = tuple(map(_arbitration_id, frames))
+        codecs = [self._by_arbitration_id.get(i) for i in ids]
+        decoder = False
+        if all(mc is not None for mc in codecs):
+            decoder = self._compile_frame_code(codecs, run=True)
+        self._run_decoders[ids] = decoder
+        return decoder
 
     def _on_anemometer(self, t_us: int, v) -> None:
         w = v[0]

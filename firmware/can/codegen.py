@@ -194,6 +194,32 @@ def _pack_expr(msg: Message, args: list[str], struct_name: str) -> str:
     return f"({' | '.join(body) or '0'}).to_bytes({msg.length}, 'little')"
 
 
+def _unpack_lines(msg: Message, data: str, struct_name: str, tag: str) -> tuple[list[str], str]:
+    """The statements that decode the payload named ``data`` of ``msg`` (raw codes into
+    variables ``r{tag}_{i}``; ``struct_name`` is its ``struct`` layout where it has one)
+    and the expression of its physical values, a tuple in signal order: the body of each
+    message's ``unpack``, and of a run of frames' (:func:`compile_frames_unpack`)."""
+    order = list(msg.signals)
+    raw = [f"r{tag}_{i}" for i in range(len(order))]
+    scaled = ", ".join(_raw_to_scaled(s, raw[i]) for i, s in enumerate(order))
+    values = f"({scaled}{',' if len(order) == 1 else ''})"
+    if _struct_format(msg) is not None:
+        by_start = sorted(range(len(order)), key=lambda i: order[i].start)
+        fields = [raw[i] for i in by_start]
+        trail = "," if len(fields) == 1 else ""
+        return [f"{', '.join(fields)}{trail} = {struct_name}.unpack({data})"], values
+    if any(s.conversion.is_float for s in order):
+        raise CodegenError(f"{msg.name}: a float signal that is not byte-aligned")
+    lines = [f"n{tag} = int.from_bytes({data}, 'little')"]
+    for i, s in enumerate(order):
+        mask = (1 << s.length) - 1
+        lines.append(f"{raw[i]} = (n{tag} >> {s.start}) & {mask}")
+        if s.is_signed:
+            sign = 1 << (s.length - 1)
+            lines.append(f"{raw[i]} = {raw[i]} - {1 << s.length} if {raw[i]} & {sign} else {raw[i]}")
+    return lines, values
+
+
 def _check(msg: Message) -> None:
     if msg.is_multiplexed() or msg.is_container:
         raise CodegenError(f"{msg.name}: multiplexed and container messages are not compiled")
@@ -219,30 +245,8 @@ def compile_message(msg: Message) -> MessageCodec:
         f"    return {_pack_expr(msg, args, '_S')}",
         "",
     ]
-    if fmt is not None:
-        by_start = sorted(range(len(order)), key=lambda i: order[i].start)
-        fields = [f"r{i}" for i in by_start]
-        scaled = ", ".join(_raw_to_scaled(order[i], f"r{i}") for i in range(len(order)))
-        lines += [
-            "def unpack(data):",
-            f"    {', '.join(fields)}{',' if len(fields) == 1 else ''} = _S.unpack(data)",
-            f"    return ({scaled}{',' if len(order) == 1 else ''})",
-        ]
-    else:
-        if any(s.conversion.is_float for s in order):
-            raise CodegenError(f"{msg.name}: a float signal that is not byte-aligned")
-        lines += [
-            "def unpack(data):",
-            "    n = int.from_bytes(data, 'little')",
-        ]
-        for i, s in enumerate(order):
-            mask = (1 << s.length) - 1
-            lines.append(f"    r{i} = (n >> {s.start}) & {mask}")
-            if s.is_signed:
-                sign = 1 << (s.length - 1)
-                lines.append(f"    r{i} = r{i} - {1 << s.length} if r{i} & {sign} else r{i}")
-        scaled = ", ".join(_raw_to_scaled(s, f"r{i}") for i, s in enumerate(order))
-        lines.append(f"    return ({scaled}{',' if len(order) == 1 else ''})")
+    body, values = _unpack_lines(msg, "data", "_S", "")
+    lines += ["def unpack(data):", *(f"    {line}" for line in body), f"    return {values}"]
     inf = float("inf")
     lo = [-inf if s.minimum is None else s.minimum for s in order]
     hi = [inf if s.maximum is None else s.maximum for s in order]
@@ -332,6 +336,46 @@ def compile_group(codecs, picks, frame=None, strict: bool = False) -> tuple[obje
     names = "+".join(mc.name for mc in codecs)
     exec(compile(source, f"<dbc group {names}>", "exec"), scope)  # noqa: S102
     return scope["pack_group"], source
+
+
+def compile_frames_unpack(codecs) -> tuple[object, str]:
+    """Generate one function that decodes a run of frames at once, the counterpart of
+    :func:`compile_group`: ``unpack_frames(frames) -> tuple``, for ``frames`` of the
+    messages ``codecs`` in that order, of each frame's values as its message's ``unpack``
+    returns them; None if the run is not exactly such frames (another count, id,
+    extension, DLC or payload length; an error, remote or FD frame), checked before
+    anything is decoded. A control period's frames are decoded by one call (the firmware,
+    ``FlightController.on_frames``). Returns (the function, its source).
+    """
+    n = len(codecs)
+    lines = ["def unpack_frames(frames):", f"    if len(frames) != {n}:", "        return None"]
+    scope: dict = {}
+    if n:
+        lines.append(f"    {', '.join(f'f{i}' for i in range(n))}, = frames")
+    checks, body, outs = [], [], []
+    for i, mc in enumerate(codecs):
+        lines.append(f"    d{i} = f{i}.data")
+        ext = f"not f{i}.is_extended_id" if mc.is_extended else f"f{i}.is_extended_id"
+        checks.append(
+            f"f{i}.arbitration_id != {mc.frame_id} or {ext} or f{i}.dlc != {mc.length}"
+            f" or len(d{i}) != {mc.length} or f{i}.is_error_frame or f{i}.is_remote_frame"
+            f" or f{i}.is_fd"
+        )
+        fmt = _struct_format(mc.message)
+        scope[f"_S{i}"] = struct.Struct(fmt) if fmt else None
+        decode, values = _unpack_lines(mc.message, f"d{i}", f"_S{i}", str(i))
+        body += decode
+        outs.append(values)
+    if checks:
+        lines.append("    if (")
+        lines += [f"        {c}" + (" or" if k < len(checks) - 1 else "") for k, c in enumerate(checks)]
+        lines += ["    ):", "        return None"]
+    lines += [f"    {line}" for line in body]
+    lines.append(f"    return ({', '.join(outs)}{',' if n == 1 else ''})")
+    source = "\n".join(lines) + "\n"
+    names = "+".join(mc.name for mc in codecs)
+    exec(compile(source, f"<dbc frames {names}>", "exec"), scope)  # noqa: S102
+    return scope["unpack_frames"], source
 
 
 def compile_database(db: Database) -> CompiledDatabase:

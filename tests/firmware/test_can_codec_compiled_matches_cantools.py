@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import random
 
+import can
 import cantools
 import pytest
 
@@ -229,3 +230,55 @@ def test_group_frames_are_the_frames_of_frame_one_by_one(light):
         with pytest.raises(CanDatabaseError) as want:
             codec.frame(codecs[2], *values[at : at + len(codecs[2].signals)])
         assert str(got.value) == str(want.value)
+
+
+def test_a_run_of_frames_decodes_each_frame_as_cantools():
+    """``compile_frames_unpack`` (a period's frames decoded by one generated call) gives
+    each frame the values cantools decodes from it, for runs of every message in random
+    orders and payloads; a run that is not exactly its messages' frames (another count,
+    id, extension, DLC or length, an error, remote or FD frame) is refused whole."""
+    from firmware.can.codegen import compile_frames_unpack
+
+    rng = random.Random(1414)
+    codecs = [COMPILED.by_name[m.name] for m in MESSAGES]
+    for _ in range(200):
+        run = [rng.choice(codecs) for _ in range(rng.randrange(1, 20))]
+        unpack_frames, source = compile_frames_unpack(run)
+        assert "def unpack_frames(frames):" in source
+        frames = [
+            can.Message(arbitration_id=mc.frame_id, is_extended_id=mc.is_extended,
+                        data=bytes(rng.randrange(256) for _ in range(mc.length)))
+            for mc in run
+        ]  # fmt: skip
+        got = unpack_frames(frames)
+        want = []
+        for mc, f in zip(run, frames, strict=True):
+            back = mc.message.decode(f.data, decode_choices=False)
+            want.append(tuple(back[s] for s in mc.signals))
+        assert repr(list(got)) == repr(want)  # a random float payload may be a NaN
+        assert [[type(v) for v in m] for m in got] == [[type(v) for v in m] for m in want]
+        # one frame spoilt, in each way: the whole run refused
+        k = rng.randrange(len(frames))
+        f = frames[k]
+        spoilt = [
+            can.Message(arbitration_id=f.arbitration_id ^ 1, is_extended_id=f.is_extended_id,
+                        data=f.data),
+            can.Message(arbitration_id=f.arbitration_id, is_extended_id=not f.is_extended_id,
+                        data=f.data),
+            can.Message(arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
+                        data=bytes(f.data) + b"\0" if f.dlc < 8 else bytes(f.data)[:-1]),
+            can.Message(arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
+                        data=f.data, is_remote_frame=True),
+            can.Message(arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
+                        data=f.data, is_error_frame=True),
+            can.Message(arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
+                        data=f.data, is_fd=True),
+        ]  # fmt: skip
+        for bad in spoilt:
+            assert unpack_frames([*frames[:k], bad, *frames[k + 1 :]]) is None
+        bad = can.Message(arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id,
+                          data=f.data)  # fmt: skip
+        bad.dlc = f.dlc - 1 if f.dlc else 1  # a DLC that disagrees with the payload
+        assert unpack_frames([*frames[:k], bad, *frames[k + 1 :]]) is None
+        assert unpack_frames(frames[:-1]) is None
+        assert unpack_frames([*frames, frames[0]]) is None
