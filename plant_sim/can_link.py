@@ -14,10 +14,20 @@ from pathlib import Path
 
 import can
 import cantools
+import numpy as np
 
-from firmware.can.codegen import CodegenError, MessageCodec, compile_database, compile_group
+from firmware.can.codegen import (
+    FIELD_FLOAT,
+    FIELD_INT,
+    FIELD_INT_LINEAR,
+    CodegenError,
+    MessageCodec,
+    compile_database,
+    field_layout,
+)
 
 from .errors import PlantError
+from .jit import jit
 
 #: The DBC the plant speaks (the firmware owns it; the one path plant_sim names).
 DEFAULT_DBC = Path(__file__).resolve().parents[1] / "firmware" / "can" / "lta_hil.dbc"
@@ -152,22 +162,29 @@ class PlantCodec:
         return can.Message(arbitration_id=mc.frame_id, is_extended_id=mc.is_extended, data=data)
 
     def group_packer(self, codecs: list[MessageCodec], picks: list[list[int]]):
-        """``pack(values) -> frames`` of several messages at once (see
-        :func:`firmware.can.codegen.compile_group`; saturating, a NaN refused:
-        PlantCanError): the frames :meth:`make_frame` would make of the payloads."""
-        frame = self.frame_type
-        if frame is None:
+        """``pack(values) -> frames`` of several messages at once, message ``i``'s signal
+        ``j`` from ``values[picks[i][j]]`` (``values`` a float64 array): the frames
+        :meth:`frame` makes one message at a time (saturating, a NaN refused:
+        PlantCanError), their payloads made by one compiled call (:func:`pack_fields`,
+        over the DBC's :func:`~firmware.can.codegen.field_layout`)."""
+        layout = field_layout(codecs, picks)
+        fields, limits, names = layout.fields, layout.limits, layout.names
+        lengths = np.array([n for _, _, n in layout.frames], dtype=np.int64)
+        buf = np.zeros(8 * len(layout.frames), dtype=np.uint8)
+        make = self.frame_type
+        if make is None:
 
-            def frame(frame_id, is_extended, _dlc, data):
+            def make(frame_id, is_extended, _dlc, data):
                 return can.Message(arbitration_id=frame_id, is_extended_id=is_extended, data=data)
 
-        pack, _ = compile_group(codecs, picks, frame=frame)
+        slots = [(i, e, n, 8 * k, 8 * k + n) for k, (i, e, n) in enumerate(layout.frames)]
 
         def packer(values):
-            try:
-                return pack(values)
-            except ValueError as exc:
-                raise PlantCanError(str(exc)) from None
+            nan = pack_fields(values, fields, limits, lengths, buf)
+            if nan >= 0:
+                raise PlantCanError(f"{names[nan]}: NaN cannot be encoded")
+            data = buf.tobytes()
+            return [make(i, e, n, data[a:b]) for i, e, n, a, b in slots]
 
         return packer
 
@@ -184,3 +201,48 @@ class PlantCodec:
             self.bad += 1
             return None
         return mc.name, dict(zip(mc.signals, mc.unpack(msg.data), strict=True))
+
+
+@jit
+def pack_fields(values, fields, limits, lengths, buf):
+    """The payloads of a :class:`~firmware.can.codegen.FieldLayout`'s frames into ``buf``
+    (8 bytes a frame, little-endian, the unused bytes left as they are), each signal's
+    value ``values[fields[k, 0]]`` saturated at its range and coded as its kind says
+    (``FIELD_*``: the arithmetic of the codec's generated ``pack_saturated``, operation
+    for operation; numpy's ``rint`` rounds half to even, as Python's ``round``). Returns
+    the index of the first signal whose value is a NaN (nothing coded then), or -1.
+    """
+    n = fields.shape[0]
+    for k in range(n):
+        v = values[fields[k, 0]]
+        if v != v:
+            return k
+    payload = np.zeros(lengths.shape[0], dtype=np.uint64)
+    f32 = np.empty(1, dtype=np.float32)
+    f64 = np.empty(1, dtype=np.float64)
+    f32_bits, f64_bits = f32.view(np.uint32), f64.view(np.uint64)
+    for k in range(n):
+        v = values[fields[k, 0]]
+        lo, hi = limits[k, 0], limits[k, 1]
+        v = lo if v < lo else hi if v > hi else v
+        kind, length = fields[k, 4], fields[k, 3]
+        if kind == FIELD_INT or kind == FIELD_FLOAT:
+            raw = v
+        else:  # the linear kinds
+            raw = (v - limits[k, 2]) / limits[k, 3]
+        if kind == FIELD_INT or kind == FIELD_INT_LINEAR:
+            bits = np.uint64(np.int64(np.rint(raw)))  # two's complement, then masked
+        elif length == 32:
+            f32[0] = raw
+            bits = np.uint64(f32_bits[0])
+        else:
+            f64[0] = raw
+            bits = f64_bits[0]
+        if length < 64:
+            bits &= (np.uint64(1) << np.uint64(length)) - np.uint64(1)
+        payload[fields[k, 1]] |= bits << np.uint64(fields[k, 2])
+    for i in range(lengths.shape[0]):
+        p = payload[i]
+        for b in range(lengths[i]):
+            buf[8 * i + b] = np.uint8((p >> np.uint64(8 * b)) & np.uint64(0xFF))
+    return -1

@@ -130,14 +130,18 @@ class HilPlant:
         self.last_reading = None  # the sensors' reading by name (fault injection only)
         self.tension_true = np.full(3, np.nan)  # the tensions of the last reading, N
         self._plans: dict = {}
+        # The values of a period's frames (:meth:`_plan`): the reading, a 0, then the drives'
+        # and the sync's values (at most 12)
+        self._period_values = np.zeros(N_VALUES + 1 + 12)
+        self._reading = self._period_values[:N_VALUES]
 
     def _plan(self, codec: PlantCodec, slow: bool):
-        """``pack(values) -> frames``: one generated function that makes every frame of a
-        period in :meth:`frames`' order (:meth:`PlantCodec.group_packer`): the sensor
-        frames (with the anemometer's when ``slow``), each drive's encoder estimates (and
-        heartbeat when ``slow``), the turntable's, then the sync. ``values`` is the
-        reading of :meth:`SensorSuite.values` as a list, a 0 appended (the load cells'
-        Status, the heartbeats' unused fields), then (``slow``: each winch drive's
+        """``pack(values) -> frames``: one compiled call that makes every frame of a period
+        in :meth:`frames`' order (:meth:`PlantCodec.group_packer`): the sensor frames
+        (with the anemometer's when ``slow``), each drive's encoder estimates (and
+        heartbeat when ``slow``), the turntable's, then the sync. ``values`` (float64) is
+        the reading of :meth:`SensorSuite.values`, a 0 (the load cells' Status, the
+        heartbeats' unused fields), then (``slow``: each winch drive's
         Axis_Error and Axis_State), the turntable's Pos_Estimate and Vel_Estimate,
         (``slow``: its Axis_Error and Axis_State), the sync's Sim_Time_us and
         Frame_Counter. Made once per codec and kind of period."""
@@ -201,22 +205,26 @@ class HilPlant:
         names = SLOW_SENSOR_FRAMES if slow else SENSOR_FRAMES
         if inj is None:
             # The lean path: one compiled reading, then every frame of the period from one
-            # generated call, each frame's values picked by index (a drive is silent only
-            # under a fault injector, whose path is the general one below).
-            vals = self.sensors.values(self.x, self.ucmd, self.wind[step_idx]).tolist()
-            self.tension_true = np.array(vals[V_TENSION_TRUE : V_TENSION_TRUE + 3])
-            vals.append(0)  # the load cells' Status, the heartbeats' unused fields
+            # compiled call, each frame's values picked by index from one array (a drive is
+            # silent only under a fault injector, whose path is the general one below).
+            vals = self._period_values
+            self.sensors.values(self.x, self.ucmd, self.wind[step_idx], out=self._reading)
+            self.tension_true = vals[V_TENSION_TRUE : V_TENSION_TRUE + 3].copy()
+            k = N_VALUES + 1  # after the 0 (the load cells' Status, the heartbeats' unused)
             for d in self.drives:
                 d.update(t)
                 if slow:
-                    vals += (d.error, d.state)
+                    vals[k], vals[k + 1] = d.error, d.state
+                    k += 2
             tt = self.turntable
             tt.drive.update(t)
-            vals += tt.encoder()
+            vals[k], vals[k + 1] = tt.encoder()
+            k += 2
             if slow:
-                vals += (tt.drive.error, tt.drive.state)
-            vals += (int(round(t * 1e6)), self.k % (1 << 24))  # sync_frame's values
-            return list(self._plan(codec, slow)(vals))
+                vals[k], vals[k + 1] = tt.drive.error, tt.drive.state
+                k += 2
+            vals[k], vals[k + 1] = int(round(t * 1e6)), self.k % (1 << 24)  # sync_frame's
+            return self._plan(codec, slow)(vals)
         reading = self.sensors.read(self.x, self.ucmd, self.wind[step_idx])
         self.last_reading = reading
         self.tension_true = reading["_tension_true"]

@@ -92,12 +92,13 @@ class SensorSuite:
         self._block_next = i + 1
         return self._block[i]
 
-    def values(self, x: np.ndarray, ucmd: np.ndarray, wind: np.ndarray) -> np.ndarray:
+    def values(self, x: np.ndarray, ucmd: np.ndarray, wind: np.ndarray, out=None) -> np.ndarray:
         """The period's readings as one array (layout :data:`VALUES`): one compiled call
         (:func:`sensor_values`) after the period's noise draw, the anemometer's speed and
         direction added here (Python's ``math.hypot``, whose rounding numba's may not share).
+        Into ``out`` (float64, :data:`N_VALUES`) if given, else into an array of its own.
         """
-        v = self._values
+        v = self._values if out is None else out
         sensor_values(
             x, ucmd, wind, self.prm, self._draws(), self._bias, self.slip, self.lu_zero,
             self.rev_per_metre, self._loads, self._tension, self._length, v,

@@ -338,6 +338,70 @@ def compile_group(codecs, picks, frame=None, strict: bool = False) -> tuple[obje
     return scope["pack_group"], source
 
 
+#: The kinds of field of :func:`field_layout`: how a physical value becomes its raw code
+#: (``_scaled_to_raw``'s cases): an integer ``round(v)``, an integer ``round((v - offset)
+#: / scale)`` (``_int_raw`` gives the same code: where its division is exact so is the
+#: quotient), an IEEE float32 or float64 of ``v`` or of ``(v - offset) / scale``.
+FIELD_INT, FIELD_INT_LINEAR, FIELD_FLOAT, FIELD_FLOAT_LINEAR = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class FieldLayout:
+    """Several messages' frames as a table of fields, for a compiled packer that fills one
+    buffer (a slot of 8 bytes a frame, the payload first): what :func:`compile_group`
+    generates as source, as numbers (the plant's kernel ``plant_sim.can_link.pack_fields``
+    reads it).
+
+    Attributes
+    ----------
+    fields : (n, 5) int64
+        Per signal: the index of its value, its frame's slot, its start bit in the frame,
+        its length in bits, its kind (``FIELD_*``).
+    limits : (n, 4) float64
+        Per signal: its range's ends (the values saturate there), the offset and the scale.
+    frames : tuple of (frame id, extended, length)
+        Per slot.
+    names : tuple of str
+        Per signal, "Message.Signal" (the NaN refused is named).
+    """
+
+    fields: object = field(repr=False)
+    limits: object = field(repr=False)
+    frames: tuple
+    names: tuple
+
+
+def field_layout(codecs, picks) -> FieldLayout:
+    """:class:`FieldLayout` of messages ``codecs`` (one frame each, in order), message
+    ``i``'s signal ``j`` taken from value ``picks[i][j]`` (as :func:`compile_group`)."""
+    import numpy as np  # only the compiled packers' callers need it
+
+    fields, limits, names = [], [], []
+    for slot, (mc, pick) in enumerate(zip(codecs, picks, strict=True)):
+        if len(pick) != len(mc.signals):
+            raise CodegenError(f"{mc.name}: {len(pick)} values for {len(mc.signals)} signals")
+        if mc.length > 8:
+            raise CodegenError(f"{mc.name}: {mc.length} bytes: only classic frames are laid out")
+        for j, (sig, k) in enumerate(zip(mc.message.signals, pick, strict=True)):
+            conv = _numeric(sig)
+            identity = isinstance(conv, IdentityConversion)
+            if conv.is_float:
+                if sig.length not in (32, 64):
+                    raise CodegenError(f"{mc.name}.{sig.name}: a float of {sig.length} bits")
+                kind = FIELD_FLOAT if identity else FIELD_FLOAT_LINEAR
+            else:
+                kind = FIELD_INT if identity else FIELD_INT_LINEAR
+            fields.append((int(k), slot, sig.start, sig.length, kind))
+            limits.append((mc.minimum[j], mc.maximum[j], float(conv.offset), float(conv.scale)))
+            names.append(f"{mc.name}.{sig.name}")
+    return FieldLayout(
+        fields=np.array(fields, dtype=np.int64).reshape(-1, 5),
+        limits=np.array(limits, dtype=np.float64).reshape(-1, 4),
+        frames=tuple((mc.frame_id, mc.is_extended, mc.length) for mc in codecs),
+        names=tuple(names),
+    )
+
+
 def compile_frames_unpack(codecs) -> tuple[object, str]:
     """Generate one function that decodes a run of frames at once, the counterpart of
     :func:`compile_group`: ``unpack_frames(frames) -> tuple``, for ``frames`` of the
