@@ -75,6 +75,15 @@ _ENC_SOURCES = SOURCES[5:]
 #: reference is started again from the AHRS (module docstring). Jitter alone cannot bring
 #: two frames a period for three periods running: on average one frame comes per period.
 BURST_PERIODS = 3
+#: The estimator's vectors that :func:`steady_period` takes as two arrays: attribute ->
+#: (first index, length) in ``Estimator._inputs`` (the measurements) and
+#: ``Estimator._filtered`` (the filters' state); the kernel slices them the same way.
+_INPUTS = {"att_meas": (0, 3), "rate": (4, 3), "v_ned": (8, 3), "pos_ne": (12, 2),
+           "enc_pos": (14, 3), "enc_vel": (18, 3), "tension": (22, 3)}  # fmt: skip
+_FILTERED = {"att": (0, 3), "v_body_f": (4, 3), "rate_f": (8, 3), "len_correction": (12, 3),
+             "len_correction_ref": (16, 3), "_length_pos": (20, 3)}  # fmt: skip
+_INPUTS_SIZE, _FILTERED_SIZE = 26, 24
+_CONSTS_SIZE = 11  # steady_period's consts: dt ... taut, then len0 (3)
 
 
 def _finite(*values) -> bool:
@@ -94,17 +103,18 @@ class Estimator:
         self.pos_filter = ComplementaryFilter()  # north, east, m: GNSS position + velocity
         self.last = {s: None for s in SOURCES}  # time of the last good frame, us
         self.rejected = 0  # frames with non-finite values, ignored
-        self.att = np.zeros(3)
-        self.rate = np.zeros(3)
+        # The measurements and the filters' vectors, each a view of one of two arrays that
+        # the steady period's compiled call takes whole (steady_period: a few arguments,
+        # not one an attribute). Written in place only, never rebound. Each view starts on
+        # an even index (16 bytes, as an array of its own starts).
+        self._inputs = np.zeros(_INPUTS_SIZE)
+        self._filtered = np.zeros(_FILTERED_SIZE)
+        for name, (start, n) in _INPUTS.items():
+            setattr(self, name, self._inputs[start : start + n])
+        for name, (start, n) in _FILTERED.items():
+            setattr(self, name, self._filtered[start : start + n])
         self.alt_meas = None
-        self.v_ned = np.zeros(3)
-        self.pos_ne = np.zeros(2)
-        self.enc_pos = np.zeros(3)
-        self.enc_vel = np.zeros(3)
         self.filtered_once = False
-        self.v_body_f = np.zeros(3)
-        self.rate_f = np.zeros(3)
-        self.att_meas = np.zeros(3)
         self.alt_vz = 0.0  # the altimeter frame's own vertical speed, m/s (up)
         # Failsafe references, innovations and fallbacks (module docstring).
         self.att_reference = KinematicReference(
@@ -117,10 +127,10 @@ class Estimator:
         self.gnss_fallback = False
         self._alt_fallback = False
         self._fallback_ratio = None  # (h, mean tether length) at the altimeter's loss
-        self.tension = np.zeros(3)  # load cells, N
+        # tension (load cells, N): in _inputs
         self.tension_t_us = [None, None, None]
-        self.len_correction = np.zeros(3)  # m, geometric minus encoder length, filtered
-        self.len_correction_ref = np.zeros(3)  # m, the correction, slowly (FS_SLIP_TC)
+        # len_correction (m, geometric minus encoder length, filtered) and
+        # len_correction_ref (m, the correction, slowly: FS_SLIP_TC): in _filtered
         self._geometry = self._read_geometry(params)
         self.compiled = True  # steady periods through steady_period (False: all in Python)
         self._tick_key, self._tick = None, None  # _tick_constants' cache
@@ -129,17 +139,15 @@ class Estimator:
         # stand-ins for body_and_lengths' arguments that a period does not use
         self._no_winch, self._no_pos = np.zeros((3, 3)), np.zeros(3)
         self._no_lines = np.zeros(3, dtype=bool)
-        self._length_pos, self._length_fresh = np.zeros(3), np.zeros(3, dtype=bool)
+        self._length_fresh = np.zeros(3, dtype=bool)  # _length_pos: in _filtered
         # The compiled kernel is loaded (or compiled) now, not in the first control period.
         z3, z33 = np.zeros(3), np.zeros((3, 3))
         body_and_lengths(z3, z3, z3, 1.0, True, z3.copy(), z3.copy(), np.zeros(18), 0.0, z3,
                          True, z3, z3, z3, 1.0, z3.copy(), z3.copy(), 1.0, True, z33, 1.0, z3,
                          0.0, 0.0, 1.0, z33, z3, np.ones(3, dtype=bool))  # fmt: skip
-        z2 = np.zeros(2)
-        steady_period(0.01, 0.0, 1.0, z3.copy(), z3, z3, z3.copy(), z3, 0.0, 0.0, 0.0, z2.copy(),
-                      z2, 1.0, True, z3.copy(), z3.copy(), np.zeros(18), z3, z3, z3, 1.0,
-                      z3.copy(), z3.copy(), 1.0, True, z33, 1.0, z3, 0.0, 0.0, 1.0, z33, z3.copy(),
-                      np.ones(3, dtype=bool))  # fmt: skip
+        steady_period(np.ones(_CONSTS_SIZE), np.zeros(_INPUTS_SIZE), np.zeros(_FILTERED_SIZE),
+                      z3.copy(), np.zeros(2), np.zeros(18), z33, z33, np.ones(3, dtype=bool),
+                      0.0, 0.0, 0.0, True, True, 1.0, 1.0)  # fmt: skip
 
     # ----------------------------------------------------------------- frame inputs
     # The frame inputs below are the per-frame path: _accept's test and bookkeeping
@@ -264,6 +272,11 @@ class Estimator:
             p["EST_LEN_DB"],
             p["FS_TENS_MIN"],
             p["EST_LEN_TC"],
+        )
+        # the same numbers as steady_period's one array (layout _CONSTS)
+        stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, _ = self._tick
+        self._steady_consts = np.array(
+            [dt, ref_gain, alt_tc, a, metres_per_rev, slip_gain, len_db, tens_min, *lu0.tolist()]
         )
         self._tick_key = key
         return self._tick
@@ -400,13 +413,10 @@ class Estimator:
             attach, ea = self._no_winch, 0.0
         att_ref, alt_ref = self.att_reference, self.alt_reference
         att_innov, alt_ref.value, alt_ref.innov, self.alt_filter.value = steady_period(
-            dt, ref_gain, alt_tc, self.att, self.att_meas, self.rate, att_ref.value,
-            self.v_ned, float(alt_ref.value), float(self.alt_meas),
-            float(self.alt_filter.value), self.pos_filter.value, self.pos_ne, a,
-            not self.filtered_once, self.v_body_f, self.rate_f, self.x, self.enc_pos,
-            self.enc_vel, lu0, metres_per_rev, self.len_correction, self.len_correction_ref,
-            slip_gain, correct, attach, ea, self.tension, len_db, tens_min, gain, winch,
-            self._length_pos, fresh,
+            self._steady_consts, self._inputs, self._filtered, att_ref.value,
+            self.pos_filter.value, self.x, attach, winch, fresh, float(alt_ref.value),
+            float(self.alt_meas), float(self.alt_filter.value), not self.filtered_once,
+            correct, gain, ea,
         )  # fmt: skip
         att_ref.innov = att_innov
         self.filtered_once = True
@@ -647,20 +657,30 @@ def _remainder(x, y):
 
 
 @jit
-def steady_period(dt, ref_gain, alt_tc, att, att_meas, rate, att_ref, v_ned, alt_ref, alt_meas,
-                  h, pos_f, pos_ne, a, first, v_body_f, rate_f, x, enc_pos, enc_vel, len0,
-                  metres_per_rev, corr, corr_ref, k_slip, correct, attach, ea, tension,
-                  deadband, taut, gain, winch, pos, fresh):  # fmt: skip
+def steady_period(consts, inputs, filtered, att_ref, pos_f, x, attach, winch, fresh, alt_ref,
+                  alt_meas, h, first, correct, gain, ea):  # fmt: skip
     """:meth:`Estimator.update` of a steady period (every input fresh, no fallback, the
     filters and references running), compiled: the AHRS attitude into ``att``; the
     attitude reference ``att_ref`` propagated by the gyros (eqs. 1-3) and corrected
     toward the AHRS by ``ref_gain``; the altitude reference ``alt_ref`` by the GNSS
     vertical speed, corrected toward the altimeter ``alt_meas``; the altitude ``h`` and
     the position ``pos_f`` (in place) through their complementary filters (``alt_tc``);
-    then :func:`body_and_lengths` (its arguments, ``pos`` filled here). Returns (attitude
+    then :func:`body_and_lengths` (its arguments, ``pos`` filled here). The parameters'
+    numbers come in ``consts`` (layout ``_CONSTS``: dt, ref_gain, alt_tc, a,
+    metres_per_rev, k_slip, deadband, taut, len0), the measurements in ``inputs``
+    (``_INPUTS``: att_meas, rate, v_ned, pos_ne, enc_pos, enc_vel, tension), the filters'
+    vectors in ``filtered`` (``_FILTERED``: att, v_body_f, rate_f, corr, corr_ref, pos),
+    each the view the estimator's attribute of that name is. Returns (attitude
     innovation, altitude reference, altitude innovation, altitude). Operation for
     operation :meth:`Estimator.update_python`'s Python floats, in their order.
     """
+    dt, ref_gain, alt_tc, a = consts[0], consts[1], consts[2], consts[3]
+    metres_per_rev, k_slip, deadband, taut = consts[4], consts[5], consts[6], consts[7]
+    len0 = consts[8:11]
+    att_meas, rate, v_ned = inputs[0:3], inputs[4:7], inputs[8:11]
+    pos_ne, enc_pos, enc_vel, tension = inputs[12:14], inputs[14:17], inputs[18:21], inputs[22:25]
+    att, v_body_f, rate_f = filtered[0:3], filtered[4:7], filtered[8:11]
+    corr, corr_ref, pos = filtered[12:15], filtered[16:19], filtered[20:23]
     for j in range(3):
         att[j] = att_meas[j]
     # the attitude reference (Estimator._propagate, then _attitude_correct)
