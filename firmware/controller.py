@@ -221,6 +221,13 @@ class MultivariablePI:
             self.Kw, False, self.integrating_outputs, self.error.copy(), self.unconstrained.copy(),
             self.limited.copy(),
         )  # fmt: skip
+        if n_y == 3:  # and the firmware's case of it (step)
+            law_step_into(
+                self.Kd, self.Kp, self.Ki, self.Ki_pinv, self.C, self.x0, self.u0,
+                self._limits_array(), np.zeros(n_x), 0.0, 0.0, 0.0, self.integral, self.u_prev,
+                self.Kw, self.integrating_outputs, self.error.copy(), self.unconstrained.copy(),
+                self.limited.copy(),
+            )  # fmt: skip
 
     def set_feedforward(self, Kw) -> None:
         """Set the wind feed-forward gain Kw (3,), m/s per m/s (zero turns the term off)."""
@@ -313,6 +320,21 @@ class MultivariablePI:
             the reference feed-forward's gains set)
         """
         dt_ = self.dtype
+        if (
+            self.n_y == 3 and type(x_est) is np.ndarray and x_est.dtype == np.float64
+            and x_est.shape == (self.n_x,) and not (self._feedforward or self._ref_feedforward)
+        ):  # fmt: skip
+            # The firmware's case (its float64 estimate, three set-points, no feed-forward):
+            # the conversions to ``dtype`` made in the compiled call (law_step_into).
+            r0, r1, r2 = setpoint
+            self.u_prev, self.integral, alpha = law_step_into(
+                self.Kd, self.Kp, self.Ki, self.Ki_pinv, self.C, self.x0, self.u0,
+                self._limits_array(), x_est, float(r0), float(r1), float(r2), self.integral,
+                self.u_prev, self.Kw, self.integrating_outputs, self.error,
+                self.unconstrained, self.limited,
+            )  # fmt: skip
+            self.integrating = float(alpha)
+            return self.u_prev.copy()
         x = np.asarray(x_est, dtype=dt_).reshape(self.n_x)
         r = np.asarray(setpoint, dtype=dt_).reshape(self.n_y)
         ff, use_ff = self.feedforward(wind_dev, r, setpoint_rate)
@@ -395,6 +417,22 @@ def pi_step(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff, 
         e, v, limited,
     )  # fmt: skip
     return u, e, v, limited, integral_new, alpha
+
+
+@jit
+def law_step_into(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x_est, r0, r1, r2, integral, u_prev,
+                  ff, imask, e_out, v_out, limited):  # fmt: skip
+    """:func:`pi_step_into` without the feed-forward, from the float64 state ``x_est`` (N,)
+    and the three set-points ``r0, r1, r2`` as floats: each converted to the law's type
+    here, as ``np.asarray(..., dtype)`` converts it (IEEE round to nearest), so the result
+    is :meth:`MultivariablePI.step`'s through :func:`pi_step_into`, bit for bit."""
+    x = np.empty_like(x0)
+    for i in range(x.shape[0]):
+        x[i] = x_est[i]
+    r = np.empty_like(integral)
+    r[0], r[1], r[2] = r0, r1, r2
+    return pi_step_into(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff,
+                        False, imask, e_out, v_out, limited)  # fmt: skip
 
 
 @jit
