@@ -17,10 +17,10 @@ from __future__ import annotations
 import collections
 import contextlib
 import csv
-import operator
 import gc
 import logging
 import math
+import operator
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -370,28 +370,31 @@ class FlightController:
 
     # ------------------------------------------------------------------ CAN input
     def _frame_handlers(self) -> dict:
-        """Message name -> its handler ``handler(t_us, values in the DBC's signal order)``
-        (the vehicle's frames; :meth:`_ignore` for those the firmware has no use for)."""
-        est, d2r = self.est, math.pi / 180.0
+        """Message name -> its handler: (the callable, its arguments as source over the
+        frame's time ``t`` and values ``{v}``, a tuple in the DBC's signal order): the
+        handler's call is written into the frame's generated block (:meth:`_frame_block`;
+        the vehicle's frames without one are ignored: IMU_Accel, the firmware's own
+        commands)."""
+        est = self.est
+        deg = "{v}[0] * d2r, {v}[1] * d2r, {v}[2] * d2r"  # the IMU's degrees in radians
         handlers = {
-            "IMU_Attitude": lambda t, v: est.on_attitude(t, v[0] * d2r, v[1] * d2r, v[2] * d2r),
-            "IMU_Rates": lambda t, v: est.on_rates(t, v[0] * d2r, v[1] * d2r, v[2] * d2r),
-            "GNSS_Altitude": lambda t, v: est.on_altitude(t, v[0], v[1]),
-            "GNSS_Position": lambda t, v: est.on_gnss_position(t, v[0], v[1]),
-            "GNSS_Velocity": lambda t, v: est.on_gnss_velocity(t, v[0], v[1], v[2]),
-            "Anemometer": self._on_anemometer,
+            "IMU_Attitude": (est.on_attitude, f"t, {deg}"),
+            "IMU_Rates": (est.on_rates, f"t, {deg}"),
+            "GNSS_Altitude": (est.on_altitude, "t, {v}[0], {v}[1]"),
+            "GNSS_Position": (est.on_gnss_position, "t, {v}[0], {v}[1]"),
+            "GNSS_Velocity": (est.on_gnss_velocity, "t, {v}[0], {v}[1], {v}[2]"),
+            "Anemometer": (self._on_anemometer, "t, {v}"),
+            turntable_message("Get_Encoder_Estimates"): (est.on_turntable, "t, {v}[0], {v}[1]"),
+            turntable_message("Heartbeat"): (self._on_turntable_heartbeat, "t, {v}"),
         }
         for i in range(3):
             n = i + 1
-            handlers[f"Winch{n}_Get_Encoder_Estimates"] = lambda t, v, i=i: est.on_encoder(
-                t, i, v[0], v[1]
+            handlers[f"Winch{n}_Get_Encoder_Estimates"] = (
+                est.on_encoder,
+                f"t, {i}, {{v}}[0], {{v}}[1]",
             )
-            handlers[f"Winch{n}_Heartbeat"] = lambda t, v, i=i: self._on_heartbeat(t, i, v)
-            handlers[f"LoadCell{n}"] = lambda t, v, i=i: self._on_tension(t, i, v)
-        handlers[turntable_message("Get_Encoder_Estimates")] = lambda t, v: est.on_turntable(
-            t, v[0], v[1]
-        )
-        handlers[turntable_message("Heartbeat")] = self._on_turntable_heartbeat
+            handlers[f"Winch{n}_Heartbeat"] = (self._on_heartbeat, f"t, {i}, {{v}}")
+            handlers[f"LoadCell{n}"] = (self._on_tension, f"t, {i}, {{v}}")
         return handlers
 
     def _dispatch_table(self) -> dict:
@@ -453,9 +456,12 @@ class FlightController:
         if name == "Rig_Link_Cut":
             return ["if self.mavlink is not None:", f"    self.mavlink.set_cut(bool(v{i}[0]))"]
         scope[f"hook{i}"] = self.fs.vehicle_frame_hook(name)
-        scope[f"handler{i}"] = self._handlers.get(name, self._ignore)
         lines = ["t = self.now_us if not self.realtime else int(_monotonic() * 1e6)"]
-        handle = [f"hook{i}(t)", f"handler{i}(t, v{i})"]
+        handle = [f"hook{i}(t)"]
+        handler = self._handlers.get(name)
+        if handler is not None:
+            scope[f"handler{i}"], scope["d2r"] = handler[0], math.pi / 180.0
+            handle.append(f"handler{i}({handler[1].format(v=f'v{i}')})")
         if name not in FREEZE_CHECKED:
             return lines + handle
         scope[f"mc{i}"] = mc
@@ -476,10 +482,6 @@ class FlightController:
         if source:
             lines.append(f"    why[{source!r}] = 'silent'")
         return lines + [f"    {line}" for line in handle]
-
-    @staticmethod
-    def _ignore(t_us: int, values) -> None:
-        """A frame of the DBC the firmware has no use for (IMU_Accel, its own commands)."""
 
     def on_frame(self, msg) -> None:
         self.counters.frames += 1

@@ -216,7 +216,9 @@ def _unpack_lines(msg: Message, data: str, struct_name: str, tag: str) -> tuple[
         lines.append(f"{raw[i]} = (n{tag} >> {s.start}) & {mask}")
         if s.is_signed:
             sign = 1 << (s.length - 1)
-            lines.append(f"{raw[i]} = {raw[i]} - {1 << s.length} if {raw[i]} & {sign} else {raw[i]}")
+            lines.append(
+                f"{raw[i]} = {raw[i]} - {1 << s.length} if {raw[i]} & {sign} else {raw[i]}"
+            )
     return lines, values
 
 
@@ -432,7 +434,9 @@ def compile_frames_unpack(codecs) -> tuple[object, str]:
         outs.append(values)
     if checks:
         lines.append("    if (")
-        lines += [f"        {c}" + (" or" if k < len(checks) - 1 else "") for k, c in enumerate(checks)]
+        lines += [
+            f"        {c}" + (" or" if k < len(checks) - 1 else "") for k, c in enumerate(checks)
+        ]
         lines += ["    ):", "        return None"]
     lines += [f"    {line}" for line in body]
     lines.append(f"    return ({', '.join(outs)}{',' if n == 1 else ''})")

@@ -40,7 +40,8 @@ def _value(sig, rng: random.Random) -> float:
 
 def _cantools(msg, values):
     """cantools' payload of ``values`` (signal order) saturated at each signal's range."""
-    clipped = {s.name: min(max(v, s.minimum), s.maximum) for s, v in zip(msg.signals, values)}
+    signals = zip(msg.signals, values, strict=True)
+    clipped = {s.name: min(max(v, s.minimum), s.maximum) for s, v in signals}
     return msg.encode(clipped, scaling=True, strict=False)
 
 
