@@ -64,6 +64,7 @@ from .can_link import BUS_LOST_ERRORS, PlantCodec, close_bus, open_bus, turntabl
 from .drives import DriveEmulator
 from .errors import PlantError
 from .fault_injection import FIRMWARE_COMMANDS, Fault, FaultInjector
+from .float_text import reprs
 from .integrator import rk4_step, rk4_steps
 from .scenario import Scenario, load_scenario
 from .sensors import FRAME_SIGNALS, N_VALUES, V_ENCODERS, V_TENSION, V_TENSION_TRUE, SensorSuite
@@ -389,12 +390,16 @@ class PlantNode:
             self._input_vel[mc.frame_id] = (mc, n, mc.signals.index("Input_Vel"))
         self.rows = None
         self._file = None
-        self._pending: list[tuple] = []  # truth rows not yet written (end_period)
+        # truth rows not yet written (end_period): each row's state in _pending_states (its
+        # text made by one compiled call for them all), its other values in _pending
+        self._pending: list[tuple] = []
+        self._pending_states = np.empty((self._flush_every + 1, len(STATE_NAMES)))
         if out_dir is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
             self._file = (out_dir / "truth.csv").open("w", newline="")
             self.rows = csv.writer(self._file)
             self.rows.writerow(TRUTH_COLUMNS)
+            reprs(self._pending_states[:1])  # compiled (or loaded) now, not in the first period
 
     def begin_period(self, bus) -> None:
         for n in self.stale:  # every copy of the last period's sync is answered, once
@@ -517,10 +522,14 @@ class PlantNode:
         if self.rows is not None and k % self.truth_every == 0:
             # the row's values now, its text with the second's other rows at the flush (in
             # lockstep)
+            n = len(self._pending)
+            if n == len(self._pending_states):  # (not in a run: a flush comes first)
+                self._write_pending()
+                n = 0
+            self._pending_states[n] = x_prev
             self._pending.append(
-                (k * self._period, *x_prev.tolist(), *tension.tolist(), *p.ucmd.tolist(),
-                 p.wind[k * self._spp, 0])
-            )  # fmt: skip
+                (k * self._period, *tension.tolist(), *p.ucmd.tolist(), p.wind[k * self._spp, 0])
+            )
             if not self.lockstep:  # real time: no second's formatting in one period
                 self._write_pending()
             if k % self._flush_every == 0:
@@ -529,9 +538,12 @@ class PlantNode:
 
     def _write_pending(self) -> None:
         """The rows kept since the last flush into the file, formatted together (the same
-        bytes as one write a row: formatting a second's rows in one go is faster)."""
+        bytes as one write a row: formatting a second's rows in one go is faster), the
+        states' ``repr`` by one compiled call (:func:`plant_sim.float_text.reprs`)."""
         if self._pending:
-            self._file.write("".join([TRUTH_ROW % row for row in self._pending]))
+            states = reprs(self._pending_states[: len(self._pending)])
+            rows = zip(self._pending, states, strict=True)
+            self._file.write("".join([TRUTH_ROW_AROUND % (r[0], s, *r[1:]) for r, s in rows]))
             self._pending.clear()
 
     def close(self) -> None:
@@ -579,6 +591,9 @@ TRUTH_COLUMNS = [
 #: tensions, commands and wind (no field of these needs quoting; the writer's line end is
 #: "\r\n"); ``%r`` is ``repr`` and ``%.6g`` is ``format(v, ".6g")`` for a float.
 TRUTH_ROW = "%.3f," + "%r," * len(STATE_NAMES) + ",".join(["%.6g"] * 7) + "\r\n"
+#: :data:`TRUTH_ROW` with its states' text, ``",".join(map(repr, state))``, as one ``%s``
+#: (the truth writer's: the states' text made by :func:`plant_sim.float_text.reprs`)
+TRUTH_ROW_AROUND = "%.3f,%s," + ",".join(["%.6g"] * 7) + "\r\n"
 
 
 def run(
