@@ -23,6 +23,7 @@ from firmware.can.codegen import (
     CodegenError,
     MessageCodec,
     compile_database,
+    compile_slot_frames,
     field_layout,
 )
 
@@ -177,14 +178,13 @@ class PlantCodec:
             def make(frame_id, is_extended, _dlc, data):
                 return can.Message(arbitration_id=frame_id, is_extended_id=is_extended, data=data)
 
-        slots = [(i, e, n, 8 * k, 8 * k + n) for k, (i, e, n) in enumerate(layout.frames)]
+        frames, _ = compile_slot_frames(layout, make)
 
         def packer(values):
             nan = pack_fields(values, fields, limits, lengths, buf)
             if nan >= 0:
                 raise PlantCanError(f"{names[nan]}: NaN cannot be encoded")
-            data = buf.tobytes()
-            return [make(i, e, n, data[a:b]) for i, e, n, a, b in slots]
+            return frames(buf.tobytes())
 
         return packer
 

@@ -404,6 +404,21 @@ def field_layout(codecs, picks) -> FieldLayout:
     )
 
 
+def compile_slot_frames(layout: FieldLayout, frame) -> tuple[object, str]:
+    """Generate ``frames(data) -> list`` of the frames of ``layout`` (:func:`field_layout`)
+    from a buffer packed by its compiled packer: ``frame(frame_id, is_extended, dlc,
+    payload)`` of each slot's first ``length`` bytes (``frame`` e.g. a frame type), the
+    ids and lengths written in. Returns (the function, its source)."""
+    made = [
+        f"_frame({i}, {e}, {n}, data[{8 * k}:{8 * k + n}])"
+        for k, (i, e, n) in enumerate(layout.frames)
+    ]
+    source = "def frames(data):\n    return [" + ", ".join(made) + "]\n"
+    scope = {"_frame": frame}
+    exec(compile(source, "<dbc slot frames>", "exec"), scope)  # noqa: S102
+    return scope["frames"], source
+
+
 def compile_frames_unpack(codecs) -> tuple[object, str]:
     """Generate one function that decodes a run of frames at once, the counterpart of
     :func:`compile_group`: ``unpack_frames(frames) -> tuple``, for ``frames`` of the
