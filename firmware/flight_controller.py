@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .can.codegen import compile_frames_unpack
+from .can.codegen import compile_frames_unpack, range_test
 from .can.database import (
     AXIS_STATE_CLOSED_LOOP_CONTROL,
     AXIS_STATE_IDLE,
@@ -465,15 +465,16 @@ class FlightController:
         if name not in FREEZE_CHECKED:
             return lines + handle
         scope[f"mc{i}"] = mc
-        ranges = []
+        bounds = []
         for j, (lo, hi) in enumerate(zip(mc.minimum, mc.maximum, strict=True)):
             scope[f"_lo{i}_{j}"], scope[f"_hi{i}_{j}"] = lo, hi
-            ranges.append(f"_lo{i}_{j} <= v{i}[{j}] <= _hi{i}_{j}")  # the codec's in_range
+            bounds.append((f"_lo{i}_{j}", f"_hi{i}_{j}"))
+        in_range = range_test([f"v{i}[{j}]" for j in range(len(bounds))], bounds)  # the codec's
         source = FRAME_SOURCE.get(name)
         lines += [
             f"data = bytes(f{i}.data)",
             f"last = last_bytes.get({name!r})",
-            f"if (last is not None and last[0] == data) or not ({' and '.join(ranges) or 'True'}):",
+            f"if (last is not None and last[0] == data) or not ({in_range}):",
             f"    if plausible(mc{i}, v{i}, data, t):  # the whole check, and its counts",
             *(f"        {line}" for line in handle),
             "else:  # what _plausible does for a frame in range and with new bytes",

@@ -222,6 +222,16 @@ def _unpack_lines(msg: Message, data: str, struct_name: str, tag: str) -> tuple[
     return lines, values
 
 
+def range_test(values, bounds) -> str:
+    """The expression of the range check: every value (an expression) inside its bounds
+    (names of the lowest and highest value), a NaN outside; ``True`` for no value. The
+    codec's ``in_range``, and the firmware's frame paths that write it in."""
+    return (
+        " and ".join(f"{lo} <= {v} <= {hi}" for v, (lo, hi) in zip(values, bounds, strict=True))
+        or "True"
+    )
+
+
 def _check(msg: Message) -> None:
     if msg.is_multiplexed() or msg.is_container:
         raise CodegenError(f"{msg.name}: multiplexed and container messages are not compiled")
@@ -255,8 +265,8 @@ def compile_message(msg: Message) -> MessageCodec:
     # The range policies inline: the firmware's check (a NaN fails it) and a sensor's
     # saturation (a NaN is refused: no frame can carry it).
     lines += ["", f"def in_range({', '.join(args)}):"]
-    checks = [f"_lo{i} <= {a} <= _hi{i}" for i, a in enumerate(args)]
-    lines.append(f"    return {' and '.join(checks) or 'True'}")
+    bounds = [(f"_lo{i}", f"_hi{i}") for i in range(len(args))]
+    lines.append(f"    return {range_test(args, bounds)}")
     lines += ["", f"def pack_saturated({', '.join(args)}):"]
     for i, a in enumerate(args):
         lines.append(f"    if {a} != {a}:")
