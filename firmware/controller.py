@@ -224,9 +224,9 @@ class MultivariablePI:
         if n_y == 3:  # and the firmware's case of it (step)
             law_step_into(
                 self.Kd, self.Kp, self.Ki, self.Ki_pinv, self.C, self.x0, self.u0,
-                self._limits_array(), np.zeros(n_x), 0.0, 0.0, 0.0, self.integral, self.u_prev,
-                self.Kw, self.integrating_outputs, self.error.copy(), self.unconstrained.copy(),
-                self.limited.copy(),
+                self._limits_array(), np.zeros(n_x), 0.0, 0.0, 0.0, self.integral.copy(),
+                self.u_prev.copy(), self.Kw, self.integrating_outputs, self.error.copy(),
+                self.unconstrained.copy(), self.limited.copy(),
             )  # fmt: skip
 
     def set_feedforward(self, Kw) -> None:
@@ -325,9 +325,11 @@ class MultivariablePI:
             and x_est.shape == (self.n_x,) and not (self._feedforward or self._ref_feedforward)
         ):  # fmt: skip
             # The firmware's case (its float64 estimate, three set-points, no feed-forward):
-            # the conversions to ``dtype`` made in the compiled call (law_step_into).
+            # the conversions to ``dtype`` made in the compiled call (law_step_into), the
+            # commands and the integral written into the controller's own arrays (no array
+            # made for Python a step)
             r0, r1, r2 = setpoint
-            self.u_prev, self.integral, alpha = law_step_into(
+            alpha = law_step_into(
                 self.Kd, self.Kp, self.Ki, self.Ki_pinv, self.C, self.x0, self.u0,
                 self._limits_array(), x_est, float(r0), float(r1), float(r2), self.integral,
                 self.u_prev, self.Kw, self.integrating_outputs, self.error,
@@ -425,14 +427,20 @@ def law_step_into(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x_est, r0, r1, r2, int
     """:func:`pi_step_into` without the feed-forward, from the float64 state ``x_est`` (N,)
     and the three set-points ``r0, r1, r2`` as floats: each converted to the law's type
     here, as ``np.asarray(..., dtype)`` converts it (IEEE round to nearest), so the result
-    is :meth:`MultivariablePI.step`'s through :func:`pi_step_into`, bit for bit."""
+    is :meth:`MultivariablePI.step`'s through :func:`pi_step_into`, bit for bit. The
+    commands and the new integral are written over ``u_prev`` and ``integral`` (after the
+    step has read them); returns the fraction c of the error integrated."""
     x = np.empty_like(x0)
     for i in range(x.shape[0]):
         x[i] = x_est[i]
     r = np.empty_like(integral)
     r[0], r[1], r[2] = r0, r1, r2
-    return pi_step_into(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r, integral, u_prev, ff,
-                        False, imask, e_out, v_out, limited)  # fmt: skip
+    u, integral_new, alpha = pi_step_into(Kd, Kp, Ki, Ki_pinv, C, x0, u0, limits, x, r,
+                                          integral, u_prev, ff, False, imask, e_out, v_out,
+                                          limited)  # fmt: skip
+    u_prev[:] = u
+    integral[:] = integral_new
+    return alpha
 
 
 @jit
