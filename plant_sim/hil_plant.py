@@ -209,7 +209,7 @@ class HilPlant:
             # compiled call, each frame's values picked by index from one array (a drive is
             # silent only under a fault injector, whose path is the general one below).
             vals = self._period_values
-            self.sensors.values(self.x, self.ucmd, self.wind[step_idx], out=self._reading)
+            self.sensors.values(self.x, self.ucmd, self.wind[step_idx], self._reading, slow)
             self.tension_true = vals[V_TENSION_TRUE : V_TENSION_TRUE + 3].copy()
             k = N_VALUES + 1  # after the 0 (the load cells' Status, the heartbeats' unused)
             for d in self.drives:

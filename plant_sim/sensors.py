@@ -92,17 +92,23 @@ class SensorSuite:
         self._block_next = i + 1
         return self._block[i]
 
-    def values(self, x: np.ndarray, ucmd: np.ndarray, wind: np.ndarray, out=None) -> np.ndarray:
+    def values(
+        self, x: np.ndarray, ucmd: np.ndarray, wind: np.ndarray, out=None, anemometer=True
+    ) -> np.ndarray:
         """The period's readings as one array (layout :data:`VALUES`): one compiled call
         (:func:`sensor_values`) after the period's noise draw, the anemometer's speed and
         direction added here (Python's ``math.hypot``, whose rounding numba's may not share).
         Into ``out`` (float64, :data:`N_VALUES`) if given, else into an array of its own.
+        ``anemometer`` False leaves the anemometer's two values as they were (a period
+        without its frame: its noise is drawn all the same, nothing else reads them).
         """
         v = self._values if out is None else out
         sensor_values(
             x, ucmd, wind, self.prm, self._draws(), self._bias, self.slip, self.lu_zero,
             self.rev_per_metre, self._loads, self._tension, self._length, v,
         )  # fmt: skip
+        if not anemometer:
+            return v
         speed = math.hypot(v[V_WIND_NED], v[V_WIND_NED + 1]) + v[V_WIND_NOISE]
         # Meteorological direction: where the wind comes from.
         direction = math.degrees(math.atan2(-v[V_WIND_NED + 1], -v[V_WIND_NED])) % 360.0
