@@ -64,6 +64,7 @@ from .can_link import BUS_LOST_ERRORS, PlantCodec, close_bus, open_bus, turntabl
 from .drives import DriveEmulator
 from .errors import PlantError
 from .fault_injection import FIRMWARE_COMMANDS, Fault, FaultInjector
+from .float_text import reprs
 from .integrator import rk4_step, rk4_steps
 from .scenario import Scenario, load_scenario
 from .sensors import FRAME_SIGNALS, N_VALUES, V_ENCODERS, V_TENSION, V_TENSION_TRUE, SensorSuite
@@ -130,14 +131,18 @@ class HilPlant:
         self.last_reading = None  # the sensors' reading by name (fault injection only)
         self.tension_true = np.full(3, np.nan)  # the tensions of the last reading, N
         self._plans: dict = {}
+        # The values of a period's frames (:meth:`_plan`): the reading, a 0, then the drives'
+        # and the sync's values (at most 12)
+        self._period_values = np.zeros(N_VALUES + 1 + 12)
+        self._reading = self._period_values[:N_VALUES]
 
     def _plan(self, codec: PlantCodec, slow: bool):
-        """``pack(values) -> frames``: one generated function that makes every frame of a
-        period in :meth:`frames`' order (:meth:`PlantCodec.group_packer`): the sensor
-        frames (with the anemometer's when ``slow``), each drive's encoder estimates (and
-        heartbeat when ``slow``), the turntable's, then the sync. ``values`` is the
-        reading of :meth:`SensorSuite.values` as a list, a 0 appended (the load cells'
-        Status, the heartbeats' unused fields), then (``slow``: each winch drive's
+        """``pack(values) -> frames``: one compiled call that makes every frame of a period
+        in :meth:`frames`' order (:meth:`PlantCodec.group_packer`): the sensor frames
+        (with the anemometer's when ``slow``), each drive's encoder estimates (and
+        heartbeat when ``slow``), the turntable's, then the sync. ``values`` (float64) is
+        the reading of :meth:`SensorSuite.values`, a 0 (the load cells' Status, the
+        heartbeats' unused fields), then (``slow``: each winch drive's
         Axis_Error and Axis_State), the turntable's Pos_Estimate and Vel_Estimate,
         (``slow``: its Axis_Error and Axis_State), the sync's Sim_Time_us and
         Frame_Counter. Made once per codec and kind of period."""
@@ -201,22 +206,26 @@ class HilPlant:
         names = SLOW_SENSOR_FRAMES if slow else SENSOR_FRAMES
         if inj is None:
             # The lean path: one compiled reading, then every frame of the period from one
-            # generated call, each frame's values picked by index (a drive is silent only
-            # under a fault injector, whose path is the general one below).
-            vals = self.sensors.values(self.x, self.ucmd, self.wind[step_idx]).tolist()
-            self.tension_true = np.array(vals[V_TENSION_TRUE : V_TENSION_TRUE + 3])
-            vals.append(0)  # the load cells' Status, the heartbeats' unused fields
+            # compiled call, each frame's values picked by index from one array (a drive is
+            # silent only under a fault injector, whose path is the general one below).
+            vals = self._period_values
+            self.sensors.values(self.x, self.ucmd, self.wind[step_idx], self._reading, slow)
+            self.tension_true = vals[V_TENSION_TRUE : V_TENSION_TRUE + 3].copy()
+            k = N_VALUES + 1  # after the 0 (the load cells' Status, the heartbeats' unused)
             for d in self.drives:
                 d.update(t)
                 if slow:
-                    vals += (d.error, d.state)
+                    vals[k], vals[k + 1] = d.error, d.state
+                    k += 2
             tt = self.turntable
             tt.drive.update(t)
-            vals += tt.encoder()
+            vals[k], vals[k + 1] = tt.encoder()
+            k += 2
             if slow:
-                vals += (tt.drive.error, tt.drive.state)
-            vals += (int(round(t * 1e6)), self.k % (1 << 24))  # sync_frame's values
-            return list(self._plan(codec, slow)(vals))
+                vals[k], vals[k + 1] = tt.drive.error, tt.drive.state
+                k += 2
+            vals[k], vals[k + 1] = int(round(t * 1e6)), self.k % (1 << 24)  # sync_frame's
+            return self._plan(codec, slow)(vals)
         reading = self.sensors.read(self.x, self.ucmd, self.wind[step_idx])
         self.last_reading = reading
         self.tension_true = reading["_tension_true"]
@@ -381,12 +390,16 @@ class PlantNode:
             self._input_vel[mc.frame_id] = (mc, n, mc.signals.index("Input_Vel"))
         self.rows = None
         self._file = None
-        self._pending: list[tuple] = []  # truth rows not yet written (end_period)
+        # truth rows not yet written (end_period): each row's state in _pending_states (its
+        # text made by one compiled call for them all), its other values in _pending
+        self._pending: list[tuple] = []
+        self._pending_states = np.empty((self._flush_every + 1, len(STATE_NAMES)))
         if out_dir is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
             self._file = (out_dir / "truth.csv").open("w", newline="")
             self.rows = csv.writer(self._file)
             self.rows.writerow(TRUTH_COLUMNS)
+            reprs(self._pending_states[:1])  # compiled (or loaded) now, not in the first period
 
     def begin_period(self, bus) -> None:
         for n in self.stale:  # every copy of the last period's sync is answered, once
@@ -509,10 +522,14 @@ class PlantNode:
         if self.rows is not None and k % self.truth_every == 0:
             # the row's values now, its text with the second's other rows at the flush (in
             # lockstep)
+            n = len(self._pending)
+            if n == len(self._pending_states):  # (not in a run: a flush comes first)
+                self._write_pending()
+                n = 0
+            self._pending_states[n] = x_prev
             self._pending.append(
-                (k * self._period, *x_prev.tolist(), *tension.tolist(), *p.ucmd.tolist(),
-                 p.wind[k * self._spp, 0])
-            )  # fmt: skip
+                (k * self._period, *tension.tolist(), *p.ucmd.tolist(), p.wind[k * self._spp, 0])
+            )
             if not self.lockstep:  # real time: no second's formatting in one period
                 self._write_pending()
             if k % self._flush_every == 0:
@@ -521,9 +538,12 @@ class PlantNode:
 
     def _write_pending(self) -> None:
         """The rows kept since the last flush into the file, formatted together (the same
-        bytes as one write a row: formatting a second's rows in one go is faster)."""
+        bytes as one write a row: formatting a second's rows in one go is faster), the
+        states' ``repr`` by one compiled call (:func:`plant_sim.float_text.reprs`)."""
         if self._pending:
-            self._file.write("".join([TRUTH_ROW % row for row in self._pending]))
+            states = reprs(self._pending_states[: len(self._pending)])
+            rows = zip(self._pending, states, strict=True)
+            self._file.write("".join([TRUTH_ROW_AROUND % (r[0], s, *r[1:]) for r, s in rows]))
             self._pending.clear()
 
     def close(self) -> None:
@@ -571,6 +591,9 @@ TRUTH_COLUMNS = [
 #: tensions, commands and wind (no field of these needs quoting; the writer's line end is
 #: "\r\n"); ``%r`` is ``repr`` and ``%.6g`` is ``format(v, ".6g")`` for a float.
 TRUTH_ROW = "%.3f," + "%r," * len(STATE_NAMES) + ",".join(["%.6g"] * 7) + "\r\n"
+#: :data:`TRUTH_ROW` with its states' text, ``",".join(map(repr, state))``, as one ``%s``
+#: (the truth writer's: the states' text made by :func:`plant_sim.float_text.reprs`)
+TRUTH_ROW_AROUND = "%.3f,%s," + ",".join(["%.6g"] * 7) + "\r\n"
 
 
 def run(

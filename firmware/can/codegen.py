@@ -194,6 +194,44 @@ def _pack_expr(msg: Message, args: list[str], struct_name: str) -> str:
     return f"({' | '.join(body) or '0'}).to_bytes({msg.length}, 'little')"
 
 
+def _unpack_lines(msg: Message, data: str, struct_name: str, tag: str) -> tuple[list[str], str]:
+    """The statements that decode the payload named ``data`` of ``msg`` (raw codes into
+    variables ``r{tag}_{i}``; ``struct_name`` is its ``struct`` layout where it has one)
+    and the expression of its physical values, a tuple in signal order: the body of each
+    message's ``unpack``, and of a run of frames' (:func:`compile_frames_unpack`)."""
+    order = list(msg.signals)
+    raw = [f"r{tag}_{i}" for i in range(len(order))]
+    scaled = ", ".join(_raw_to_scaled(s, raw[i]) for i, s in enumerate(order))
+    values = f"({scaled}{',' if len(order) == 1 else ''})"
+    if _struct_format(msg) is not None:
+        by_start = sorted(range(len(order)), key=lambda i: order[i].start)
+        fields = [raw[i] for i in by_start]
+        trail = "," if len(fields) == 1 else ""
+        return [f"{', '.join(fields)}{trail} = {struct_name}.unpack({data})"], values
+    if any(s.conversion.is_float for s in order):
+        raise CodegenError(f"{msg.name}: a float signal that is not byte-aligned")
+    lines = [f"n{tag} = int.from_bytes({data}, 'little')"]
+    for i, s in enumerate(order):
+        mask = (1 << s.length) - 1
+        lines.append(f"{raw[i]} = (n{tag} >> {s.start}) & {mask}")
+        if s.is_signed:
+            sign = 1 << (s.length - 1)
+            lines.append(
+                f"{raw[i]} = {raw[i]} - {1 << s.length} if {raw[i]} & {sign} else {raw[i]}"
+            )
+    return lines, values
+
+
+def range_test(values, bounds) -> str:
+    """The expression of the range check: every value (an expression) inside its bounds
+    (names of the lowest and highest value), a NaN outside; ``True`` for no value. The
+    codec's ``in_range``, and the firmware's frame paths that write it in."""
+    return (
+        " and ".join(f"{lo} <= {v} <= {hi}" for v, (lo, hi) in zip(values, bounds, strict=True))
+        or "True"
+    )
+
+
 def _check(msg: Message) -> None:
     if msg.is_multiplexed() or msg.is_container:
         raise CodegenError(f"{msg.name}: multiplexed and container messages are not compiled")
@@ -219,38 +257,16 @@ def compile_message(msg: Message) -> MessageCodec:
         f"    return {_pack_expr(msg, args, '_S')}",
         "",
     ]
-    if fmt is not None:
-        by_start = sorted(range(len(order)), key=lambda i: order[i].start)
-        fields = [f"r{i}" for i in by_start]
-        scaled = ", ".join(_raw_to_scaled(order[i], f"r{i}") for i in range(len(order)))
-        lines += [
-            "def unpack(data):",
-            f"    {', '.join(fields)}{',' if len(fields) == 1 else ''} = _S.unpack(data)",
-            f"    return ({scaled}{',' if len(order) == 1 else ''})",
-        ]
-    else:
-        if any(s.conversion.is_float for s in order):
-            raise CodegenError(f"{msg.name}: a float signal that is not byte-aligned")
-        lines += [
-            "def unpack(data):",
-            "    n = int.from_bytes(data, 'little')",
-        ]
-        for i, s in enumerate(order):
-            mask = (1 << s.length) - 1
-            lines.append(f"    r{i} = (n >> {s.start}) & {mask}")
-            if s.is_signed:
-                sign = 1 << (s.length - 1)
-                lines.append(f"    r{i} = r{i} - {1 << s.length} if r{i} & {sign} else r{i}")
-        scaled = ", ".join(_raw_to_scaled(s, f"r{i}") for i, s in enumerate(order))
-        lines.append(f"    return ({scaled}{',' if len(order) == 1 else ''})")
+    body, values = _unpack_lines(msg, "data", "_S", "")
+    lines += ["def unpack(data):", *(f"    {line}" for line in body), f"    return {values}"]
     inf = float("inf")
     lo = [-inf if s.minimum is None else s.minimum for s in order]
     hi = [inf if s.maximum is None else s.maximum for s in order]
     # The range policies inline: the firmware's check (a NaN fails it) and a sensor's
     # saturation (a NaN is refused: no frame can carry it).
     lines += ["", f"def in_range({', '.join(args)}):"]
-    checks = [f"_lo{i} <= {a} <= _hi{i}" for i, a in enumerate(args)]
-    lines.append(f"    return {' and '.join(checks) or 'True'}")
+    bounds = [(f"_lo{i}", f"_hi{i}") for i in range(len(args))]
+    lines.append(f"    return {range_test(args, bounds)}")
     lines += ["", f"def pack_saturated({', '.join(args)}):"]
     for i, a in enumerate(args):
         lines.append(f"    if {a} != {a}:")
@@ -332,6 +348,127 @@ def compile_group(codecs, picks, frame=None, strict: bool = False) -> tuple[obje
     names = "+".join(mc.name for mc in codecs)
     exec(compile(source, f"<dbc group {names}>", "exec"), scope)  # noqa: S102
     return scope["pack_group"], source
+
+
+#: The kinds of field of :func:`field_layout`: how a physical value becomes its raw code
+#: (``_scaled_to_raw``'s cases): an integer ``round(v)``, an integer ``round((v - offset)
+#: / scale)`` (``_int_raw`` gives the same code: where its division is exact so is the
+#: quotient), an IEEE float32 or float64 of ``v`` or of ``(v - offset) / scale``.
+FIELD_INT, FIELD_INT_LINEAR, FIELD_FLOAT, FIELD_FLOAT_LINEAR = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class FieldLayout:
+    """Several messages' frames as a table of fields, for a compiled packer that fills one
+    buffer (a slot of 8 bytes a frame, the payload first): what :func:`compile_group`
+    generates as source, as numbers (the plant's kernel ``plant_sim.can_link.pack_fields``
+    reads it).
+
+    Attributes
+    ----------
+    fields : (n, 5) int64
+        Per signal: the index of its value, its frame's slot, its start bit in the frame,
+        its length in bits, its kind (``FIELD_*``).
+    limits : (n, 4) float64
+        Per signal: its range's ends (the values saturate there), the offset and the scale.
+    frames : tuple of (frame id, extended, length)
+        Per slot.
+    names : tuple of str
+        Per signal, "Message.Signal" (the NaN refused is named).
+    """
+
+    fields: object = field(repr=False)
+    limits: object = field(repr=False)
+    frames: tuple
+    names: tuple
+
+
+def field_layout(codecs, picks) -> FieldLayout:
+    """:class:`FieldLayout` of messages ``codecs`` (one frame each, in order), message
+    ``i``'s signal ``j`` taken from value ``picks[i][j]`` (as :func:`compile_group`)."""
+    import numpy as np  # only the compiled packers' callers need it
+
+    fields, limits, names = [], [], []
+    for slot, (mc, pick) in enumerate(zip(codecs, picks, strict=True)):
+        if len(pick) != len(mc.signals):
+            raise CodegenError(f"{mc.name}: {len(pick)} values for {len(mc.signals)} signals")
+        if mc.length > 8:
+            raise CodegenError(f"{mc.name}: {mc.length} bytes: only classic frames are laid out")
+        for j, (sig, k) in enumerate(zip(mc.message.signals, pick, strict=True)):
+            conv = _numeric(sig)
+            identity = isinstance(conv, IdentityConversion)
+            if conv.is_float:
+                if sig.length not in (32, 64):
+                    raise CodegenError(f"{mc.name}.{sig.name}: a float of {sig.length} bits")
+                kind = FIELD_FLOAT if identity else FIELD_FLOAT_LINEAR
+            else:
+                kind = FIELD_INT if identity else FIELD_INT_LINEAR
+            fields.append((int(k), slot, sig.start, sig.length, kind))
+            limits.append((mc.minimum[j], mc.maximum[j], float(conv.offset), float(conv.scale)))
+            names.append(f"{mc.name}.{sig.name}")
+    return FieldLayout(
+        fields=np.array(fields, dtype=np.int64).reshape(-1, 5),
+        limits=np.array(limits, dtype=np.float64).reshape(-1, 4),
+        frames=tuple((mc.frame_id, mc.is_extended, mc.length) for mc in codecs),
+        names=tuple(names),
+    )
+
+
+def compile_slot_frames(layout: FieldLayout, frame) -> tuple[object, str]:
+    """Generate ``frames(data) -> list`` of the frames of ``layout`` (:func:`field_layout`)
+    from a buffer packed by its compiled packer: ``frame(frame_id, is_extended, dlc,
+    payload)`` of each slot's first ``length`` bytes (``frame`` e.g. a frame type), the
+    ids and lengths written in. Returns (the function, its source)."""
+    made = [
+        f"_frame({i}, {e}, {n}, data[{8 * k}:{8 * k + n}])"
+        for k, (i, e, n) in enumerate(layout.frames)
+    ]
+    source = "def frames(data):\n    return [" + ", ".join(made) + "]\n"
+    scope = {"_frame": frame}
+    exec(compile(source, "<dbc slot frames>", "exec"), scope)  # noqa: S102
+    return scope["frames"], source
+
+
+def compile_frames_unpack(codecs) -> tuple[object, str]:
+    """Generate one function that decodes a run of frames at once, the counterpart of
+    :func:`compile_group`: ``unpack_frames(frames) -> tuple``, for ``frames`` of the
+    messages ``codecs`` in that order, of each frame's values as its message's ``unpack``
+    returns them; None if the run is not exactly such frames (another count, id,
+    extension, DLC or payload length; an error, remote or FD frame), checked before
+    anything is decoded. A control period's frames are decoded by one call (the firmware,
+    ``FlightController.on_frames``). Returns (the function, its source).
+    """
+    n = len(codecs)
+    lines = ["def unpack_frames(frames):", f"    if len(frames) != {n}:", "        return None"]
+    scope: dict = {}
+    if n:
+        lines.append(f"    {', '.join(f'f{i}' for i in range(n))}, = frames")
+    checks, body, outs = [], [], []
+    for i, mc in enumerate(codecs):
+        lines.append(f"    d{i} = f{i}.data")
+        ext = f"not f{i}.is_extended_id" if mc.is_extended else f"f{i}.is_extended_id"
+        checks.append(
+            f"f{i}.arbitration_id != {mc.frame_id} or {ext} or f{i}.dlc != {mc.length}"
+            f" or len(d{i}) != {mc.length} or f{i}.is_error_frame or f{i}.is_remote_frame"
+            f" or f{i}.is_fd"
+        )
+        fmt = _struct_format(mc.message)
+        scope[f"_S{i}"] = struct.Struct(fmt) if fmt else None
+        decode, values = _unpack_lines(mc.message, f"d{i}", f"_S{i}", str(i))
+        body += decode
+        outs.append(values)
+    if checks:
+        lines.append("    if (")
+        lines += [
+            f"        {c}" + (" or" if k < len(checks) - 1 else "") for k, c in enumerate(checks)
+        ]
+        lines += ["    ):", "        return None"]
+    lines += [f"    {line}" for line in body]
+    lines.append(f"    return ({', '.join(outs)}{',' if n == 1 else ''})")
+    source = "\n".join(lines) + "\n"
+    names = "+".join(mc.name for mc in codecs)
+    exec(compile(source, f"<dbc frames {names}>", "exec"), scope)  # noqa: S102
+    return scope["unpack_frames"], source
 
 
 def compile_database(db: Database) -> CompiledDatabase:
