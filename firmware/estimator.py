@@ -75,14 +75,19 @@ _ENC_SOURCES = SOURCES[5:]
 #: reference is started again from the AHRS (module docstring). Jitter alone cannot bring
 #: two frames a period for three periods running: on average one frame comes per period.
 BURST_PERIODS = 3
-#: The estimator's vectors that :func:`steady_period` takes as two arrays: attribute ->
-#: (first index, length) in ``Estimator._inputs`` (the measurements) and
-#: ``Estimator._filtered`` (the filters' state); the kernel slices them the same way.
-_INPUTS = {"att_meas": (0, 3), "rate": (4, 3), "v_ned": (8, 3), "pos_ne": (12, 2),
-           "enc_pos": (14, 3), "enc_vel": (18, 3), "tension": (22, 3)}  # fmt: skip
-_FILTERED = {"att": (0, 3), "v_body_f": (4, 3), "rate_f": (8, 3), "len_correction": (12, 3),
-             "len_correction_ref": (16, 3), "_length_pos": (20, 3)}  # fmt: skip
-_INPUTS_SIZE, _FILTERED_SIZE = 26, 24
+#: The estimator's vectors that :func:`steady_period` takes as two arrays, by first index:
+#: in ``Estimator._inputs`` the measurements, in ``Estimator._filtered`` the filters' state
+#: (each on an even index: 16 bytes, as an array of its own starts)
+_IN_ATT, _IN_RATE, _IN_VEL, _IN_POS, _IN_ENC_POS, _IN_ENC_VEL, _IN_TENSION = 0, 4, 8, 12, 14, 18, 22
+_F_ATT, _F_VEL, _F_RATE, _F_CORR, _F_CORR_REF, _F_POS = 0, 4, 8, 12, 16, 20
+#: attribute -> (first index, length) in each array
+_INPUTS = {"att_meas": (_IN_ATT, 3), "rate": (_IN_RATE, 3), "v_ned": (_IN_VEL, 3),
+           "pos_ne": (_IN_POS, 2), "enc_pos": (_IN_ENC_POS, 3), "enc_vel": (_IN_ENC_VEL, 3),
+           "tension": (_IN_TENSION, 3)}  # fmt: skip
+_FILTERED = {"att": (_F_ATT, 3), "v_body_f": (_F_VEL, 3), "rate_f": (_F_RATE, 3),
+             "len_correction": (_F_CORR, 3), "len_correction_ref": (_F_CORR_REF, 3),
+             "_length_pos": (_F_POS, 3)}  # fmt: skip
+_INPUTS_SIZE, _FILTERED_SIZE = _IN_TENSION + 4, _F_POS + 4
 _CONSTS_SIZE = 11  # steady_period's consts: dt ... taut, then len0 (3)
 
 
@@ -105,8 +110,7 @@ class Estimator:
         self.rejected = 0  # frames with non-finite values, ignored
         # The measurements and the filters' vectors, each a view of one of two arrays that
         # the steady period's compiled call takes whole (steady_period: a few arguments,
-        # not one an attribute). Written in place only, never rebound. Each view starts on
-        # an even index (16 bytes, as an array of its own starts).
+        # not one an attribute). Written in place only, never rebound.
         self._inputs = np.zeros(_INPUTS_SIZE)
         self._filtered = np.zeros(_FILTERED_SIZE)
         for name, (start, n) in _INPUTS.items():
@@ -677,10 +681,13 @@ def steady_period(consts, inputs, filtered, att_ref, pos_f, x, attach, winch, fr
     dt, ref_gain, alt_tc, a = consts[0], consts[1], consts[2], consts[3]
     metres_per_rev, k_slip, deadband, taut = consts[4], consts[5], consts[6], consts[7]
     len0 = consts[8:11]
-    att_meas, rate, v_ned = inputs[0:3], inputs[4:7], inputs[8:11]
-    pos_ne, enc_pos, enc_vel, tension = inputs[12:14], inputs[14:17], inputs[18:21], inputs[22:25]
-    att, v_body_f, rate_f = filtered[0:3], filtered[4:7], filtered[8:11]
-    corr, corr_ref, pos = filtered[12:15], filtered[16:19], filtered[20:23]
+    att_meas, rate = inputs[_IN_ATT : _IN_ATT + 3], inputs[_IN_RATE : _IN_RATE + 3]
+    v_ned, pos_ne = inputs[_IN_VEL : _IN_VEL + 3], inputs[_IN_POS : _IN_POS + 2]
+    enc_pos, enc_vel = inputs[_IN_ENC_POS : _IN_ENC_POS + 3], inputs[_IN_ENC_VEL : _IN_ENC_VEL + 3]
+    tension = inputs[_IN_TENSION : _IN_TENSION + 3]
+    att, v_body_f = filtered[_F_ATT : _F_ATT + 3], filtered[_F_VEL : _F_VEL + 3]
+    rate_f, corr = filtered[_F_RATE : _F_RATE + 3], filtered[_F_CORR : _F_CORR + 3]
+    corr_ref, pos = filtered[_F_CORR_REF : _F_CORR_REF + 3], filtered[_F_POS : _F_POS + 3]
     for j in range(3):
         att[j] = att_meas[j]
     # the attitude reference (Estimator._propagate, then _attitude_correct)
