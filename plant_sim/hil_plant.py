@@ -365,6 +365,8 @@ class PlantNode:
         self.truth_every = max(1, int(truth_every))  # a row every N periods (long soaks)
         self.lockstep = lockstep  # real time: commands come at the firmware's own pace
         self.plant = HilPlant(scenario, cmd_latency=cmd_latency)
+        for slow in (False, True):  # the periods' packers made (and compiled) now, not in
+            self.plant._plan(self.codec, slow)(self.plant._period_values)  # the first period
         self.sc = scenario
         self._period, self._spp = scenario.control_period, scenario.steps_per_period
         self._flush_every = int(round(scenario.control_rate))
