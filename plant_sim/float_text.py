@@ -79,25 +79,23 @@ def _multiple_of_pow2(value, p):
 
 
 @jit
+def _umul128(m_lo, m_hi, x):
+    """(high, low) 64-bit halves of m x, m given as its 32-bit halves, by 32-bit products."""
+    a = m_lo * (x & _M32)
+    b = m_lo * (x >> _U32)
+    c = m_hi * (x & _M32)
+    d = m_hi * (x >> _U32)
+    mid1 = c + (a >> _U32)
+    mid2 = b + (mid1 & _M32)
+    return d + (mid1 >> _U32) + (mid2 >> _U32), (mid2 << _U32) | (a & _M32)
+
+
+@jit
 def _mul_shift(m, lo, hi, j):
     """(m * (hi 2^64 + lo)) >> j for 64 <= j < 128 (m < 2^56), by 32-bit halves."""
-    # umul128(m, lo) and umul128(m, hi)
     m_lo, m_hi = m & _M32, m >> _U32
-    a = m_lo * (lo & _M32)
-    b = m_lo * (lo >> _U32)
-    c = m_hi * (lo & _M32)
-    d = m_hi * (lo >> _U32)
-    mid1 = c + (a >> _U32)
-    mid2 = b + (mid1 & _M32)
-    high0 = d + (mid1 >> _U32) + (mid2 >> _U32)
-    a = m_lo * (hi & _M32)
-    b = m_lo * (hi >> _U32)
-    c = m_hi * (hi & _M32)
-    d = m_hi * (hi >> _U32)
-    mid1 = c + (a >> _U32)
-    mid2 = b + (mid1 & _M32)
-    high1 = d + (mid1 >> _U32) + (mid2 >> _U32)
-    low1 = (mid2 << _U32) | (a & _M32)
+    high0, _ = _umul128(m_lo, m_hi, lo)
+    high1, low1 = _umul128(m_lo, m_hi, hi)
     total = high0 + low1
     if total < high0:
         high1 += _U64_1
