@@ -45,17 +45,23 @@ def _cantools(msg, values):
     return msg.encode(clipped, scaling=True, strict=False)
 
 
+def _group_packer(codecs):
+    """The kernel packer of ``codecs`` in order, each taking the next of its signals' values
+    from one flat array; (packer, each message's indices into that array)."""
+    picks, n = [], 0
+    for mc in codecs:
+        picks.append(list(range(n, n + len(mc.signals))))
+        n += len(mc.signals)
+    return CODEC.group_packer(codecs, picks), picks
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_every_message_packed_by_the_kernel_is_cantools_encoding(seed):
     rng = random.Random(seed)
     msgs = MESSAGES[:]
     rng.shuffle(msgs)
     codecs = [CODEC.compiled[m.name] for m in msgs]
-    picks, n = [], 0
-    for mc in codecs:
-        picks.append(list(range(n, n + len(mc.signals))))
-        n += len(mc.signals)
-    pack = CODEC.group_packer(codecs, picks)
+    pack, picks = _group_packer(codecs)
     for _ in range(400):
         values = np.array([_value(s, rng) for m in msgs for s in m.signals])
         frames = pack(values)
@@ -117,11 +123,7 @@ def test_fields_the_rig_dbc_lacks_pack_as_cantools():
     compiled = compile_database(db)
     msgs = list(db.messages)
     codecs = [compiled.by_name[m.name] for m in msgs]
-    picks, n = [], 0
-    for mc in codecs:
-        picks.append(list(range(n, n + len(mc.signals))))
-        n += len(mc.signals)
-    pack = CODEC.group_packer(codecs, picks)
+    pack, picks = _group_packer(codecs)
     rng = random.Random(7)
     for _ in range(2000):
         values = np.array([_value(s, rng) for m in msgs for s in m.signals])
