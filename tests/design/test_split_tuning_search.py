@@ -25,3 +25,36 @@ def test_wind_outside_the_envelope_one_line_exit_2(tmp_path, capsys):
     rc = cli.main(["tune-split", "--winds", "30", "--out", str(tmp_path)])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "outside the envelope" in err and len(err.splitlines()) == 1
+
+
+def test_the_shaping_layer_reaches_the_firmware_path_and_its_17_5_row_passes():
+    """Through the firmware's path with step_shaping.parm's layer (0.15 m/s^2 and 0.75 deg/s
+    at 17.5 m/s), the table's row overshoots the pitch (the stored 10.17 % against the 10 %
+    target) and the shaping tuning's row (pitch integral scale x0.7) meets the targets;
+    without the layer the same row flies another path (CTL_ALT_ACC 0.03), so another
+    result."""
+    from pathlib import Path
+
+    from firmware.parameters import read_layers
+    from tools.design.envelope_design import load_split_tuning
+
+    here = Path(__file__).resolve().parents[2] / "tools/design/results/compare/shaping"
+    layers = read_layers([here / "step_shaping.parm"], require=False)
+    res = search(load_vehicle(), [17.5], [(1.0, 1.0, 1.0), (1.0, 1.0, 0.7)],
+                 setpoint_path="firmware", layers=layers)[17.5]  # fmt: skip
+    table, tuned = res["rows"]
+    assert not table["pass"] and any("pitch overshoot" in f for f in table["failures"])
+    assert 10.0 < table["overshoot_pct"][1] < 10.5, table
+    assert tuned["pass"], tuned
+    # the stored shaping tuning holds that row (0.7 of the table's pitch integral scale)
+    row = load_split_tuning(here / "split_tuning.toml")[17.5]
+    assert abs(row[2] - 0.7 * SPLIT_TUNING[17.5][2]) < 1e-9 and row[:2] == SPLIT_TUNING[17.5][:2]
+    bare = search(load_vehicle(), [17.5], [(1.0, 1.0, 1.0)], setpoint_path="firmware")[17.5]
+    assert bare["rows"][0]["settling_s"] != table["settling_s"]
+
+
+def test_a_missing_params_layer_is_one_line_exit_2(tmp_path, capsys):
+    rc = cli.main(["tune-split", "--winds", "17.5", "--setpoint-path", "firmware",
+                   "--params", str(tmp_path / "none.parm"), "--out", str(tmp_path)])  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "none.parm" in err and len(err.splitlines()) == 1, err

@@ -47,11 +47,13 @@ def change(mult) -> float:
 
 
 def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step",
-             alt_accel: float = SPLIT_ALT_ACC, split_table=None) -> dict:  # fmt: skip
+             alt_accel: float = SPLIT_ALT_ACC, split_table=None,
+             layers: dict | None = None) -> dict:  # fmt: skip
     """One candidate at one wind: its design's step test (settling, overshoot, recovery
     per output, the verdict and the failures); ``setpoint_path`` "firmware": the steps
     flown through the set-point path the design is flown with (its CTL_ALT_ACC
-    ``alt_accel``)."""
+    ``alt_accel``, with the parameter ``layers`` over it at this wind, as
+    ``lta compare-designs --params`` flies them)."""
     from tools.design.envelope_design import (
         build_envelope_schedule,
         flight_settings,
@@ -67,7 +69,8 @@ def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step",
     imax["pitch"] *= fp
     s = build_envelope_schedule(vehicle, [wind], "lqi-split", alpha=base["alpha"] * fa,
                                 integral_max=imax, split_table=split_table)  # fmt: skip
-    path = (SetpointPath.from_params(flight_settings(s[0], alt_accel))
+    settings = {**flight_settings(s[0], alt_accel), **(layers or {})}
+    path = (SetpointPath.from_params(settings, wind)
             if setpoint_path == "firmware" else None)  # fmt: skip
     r = run_wind(wind, s, vehicle, setpoint_path=path)
     m = r["nonlinear"]
@@ -82,7 +85,8 @@ def evaluate(vehicle, wind: float, mult, setpoint_path: str = "step",
 
 
 def search(vehicle, winds, grid, progress=None, setpoint_path: str = "step",
-           alt_accel: float = SPLIT_ALT_ACC, split_table=None) -> dict[float, dict]:  # fmt: skip
+           alt_accel: float = SPLIT_ALT_ACC, split_table=None,
+           layers: dict | None = None) -> dict[float, dict]:  # fmt: skip
     """Every candidate of ``grid`` at every wind; per wind the rows and the pick."""
     out = {}
     n = len(grid) * len(winds)
@@ -90,7 +94,8 @@ def search(vehicle, winds, grid, progress=None, setpoint_path: str = "step",
     for w in winds:
         rows = []
         for mult in grid:
-            rows.append(evaluate(vehicle, float(w), mult, setpoint_path, alt_accel, split_table))
+            rows.append(evaluate(vehicle, float(w), mult, setpoint_path, alt_accel, split_table,
+                                 layers))
             k += 1
             if progress:
                 progress(k, n, rows[-1])
@@ -116,6 +121,7 @@ def format_table(result: dict[float, dict]) -> str:
 
 
 def run(args) -> int:
+    from firmware.parameters import read_layers
     from plant_sim.vehicle import load_vehicle
     from tools.design.compare_designs import check_winds
 
@@ -134,7 +140,9 @@ def run(args) -> int:
     from tools.design.envelope_design import load_split_tuning
 
     table = load_split_tuning(args.split_tuning) if args.split_tuning else None
-    result = search(vehicle, winds, grid, progress, args.setpoint_path, args.alt_acc, table)
+    layers = read_layers(args.params, require=False) if args.params else {}
+    result = search(vehicle, winds, grid, progress, args.setpoint_path, args.alt_acc, table,
+                    layers)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     text = "# lta tune-split\n\n" + format_table(result)
@@ -165,6 +173,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="pitch integral scale multipliers (larger: weaker)")  # fmt: skip
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
     add_split_arguments(p, setpoint_path=True)
+    p.add_argument("--params", action="append", default=None, metavar="FILE",
+                   help="a .parm layer over the flight settings (repeatable), as "
+                        "lta compare-designs --params: the firmware path's shaping "
+                        "(e.g. CTL_*_HW) at each wind")  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.set_defaults(func=run)
     return p
