@@ -117,6 +117,10 @@ def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, o
                split_table=None, layers: dict | None = None) -> dict:  # fmt: skip
     t0 = time.perf_counter()
     step_s, flight_s = schedules(design, vehicle, winds, split_table)
+    if layers and "CTL_WIND_FF" in layers:
+        # a feed-forward layer is flown in the step test as in the turbulence flights
+        for d in {id(d): d for d in (*step_s, *flight_s)}.values():
+            d.extra["wind_ff"] = float(layers["CTL_WIND_FF"])
     # "firmware": the steps flown through the set-point path the design is flown with (the
     # ``--params`` layers over it), at each step's wind (the shaping may be scheduled on it)
     settings = {**flight_settings(step_s[0], alt_accel), **(layers or {})}
