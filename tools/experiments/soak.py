@@ -54,9 +54,12 @@ WIND_RULE = "wind beyond envelope"
 WEATHER_MARGIN = 1.0  # m/s below ENVELOPE's top
 
 
-def soak_plan(hours: float, seed: int, scale: float = TURBULENCE) -> dict:
+def soak_plan(hours: float, seed: int, scale: float = TURBULENCE,
+              vehicle: str | None = None) -> dict:  # fmt: skip
     """The scenario (as a TOML dictionary), the operator's commands and the faults;
-    ``scale`` the Dryden scale (the same wind, faults and commands at any scale)."""
+    ``scale`` the Dryden scale (the same wind, faults and commands at any scale);
+    ``vehicle`` a vehicle file, made absolute (None: the default vehicle; the same wind,
+    faults and commands for any vehicle)."""
     rng = np.random.default_rng([seed, 0x50A4])
     duration = hours * 3600.0
     mean0 = 10.0
@@ -86,6 +89,7 @@ def soak_plan(hours: float, seed: int, scale: float = TURBULENCE) -> dict:
     commands = sorted(commands + _case_setpoints(faults, commands), key=lambda c: c["time"])
     scenario = {
         "run": {"duration": duration, "seed": int(seed), "control_rate": 100.0},
+        "vehicle": {"file": str(Path(vehicle).resolve()) if vehicle else ""},
         "initial": dict(SOAK_INITIAL),
         "wind": {
             "mean_speed": mean0,
@@ -257,15 +261,16 @@ def _tension_rule(name: str) -> bool:
 
 def run_lockstep_soak(
     hours: float, seed: int, out_dir: Path, *, gains: str | None = None, log_rate: float = 10.0,
-    progress=None, layers=(), scale: float = TURBULENCE,
+    progress=None, layers=(), scale: float = TURBULENCE, vehicle: str | None = None,
 ) -> dict:  # fmt: skip
     """The lockstep soak; ``layers`` (``--params`` files) over the gains and the rig
-    calibration, in order (a later value wins); ``scale`` the Dryden scale."""
+    calibration, in order (a later value wins); ``scale`` the Dryden scale; ``vehicle`` a
+    vehicle file (None: the default vehicle; the gains or layers must be made for it)."""
     from firmware.parameters import read_layers, read_parm
     from tools.rig.hil import prepare_params
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    plan = soak_plan(hours, seed, scale)
+    plan = soak_plan(hours, seed, scale, vehicle)
     path = out_dir / "scenario.toml"
     write_scenario(path, plan["scenario"])
     (out_dir / "plan.json").write_text(json.dumps(plan, indent=1))
@@ -290,6 +295,7 @@ def run_lockstep_soak(
         "hours": hours,
         "seed": seed,
         "turbulence_scale": float(scale),
+        "vehicle": sc.vehicle_file or "default",
         "params": [str(p) for p in layers],
         "wall_seconds": wall,
         "x_realtime": hours * 3600.0 / wall if wall > 0 else math.inf,
@@ -385,6 +391,15 @@ def _handler(args) -> int:
         from tools.cli_args import UsageError
 
         raise UsageError(f"--scale {args.scale:g}: expected a Dryden scale in [0, 3]")
+    if args.vehicle:  # a bad vehicle file is refused before anything starts
+        from plant_sim.vehicle import load_vehicle
+
+        if args.realtime:
+            from tools.cli_args import UsageError
+
+            raise UsageError("--vehicle: the lockstep soak's only (the real-time soak flies "
+                             "the default vehicle)")  # fmt: skip
+        load_vehicle(args.vehicle)
     out = Path(args.out)
     if args.realtime:
         from tools.experiments.soak_realtime import format_realtime_soak, run_realtime_soak
@@ -399,7 +414,8 @@ def _handler(args) -> int:
         print(f"  soak t = {t / 3600:.2f} h of {total / 3600:g} h", file=sys.stderr, flush=True)
 
     s = run_lockstep_soak(args.hours, args.seed, out, gains=args.gains, log_rate=args.log_rate,
-                          progress=progress, layers=layers, scale=args.scale)  # fmt: skip
+                          progress=progress, layers=layers, scale=args.scale,
+                          vehicle=args.vehicle)  # fmt: skip
     print(format_soak(s))
     why = soak_failures(s)
     print("PASS" if not why else "FAIL: " + "; ".join(why))
@@ -418,6 +434,9 @@ def add_parser(subparsers):
     p.add_argument("--realtime", action="store_true", help="processes, wall clock, flooded")
     p.add_argument("--minutes", type=float, default=10.0, help="real time: wall minutes")
     p.add_argument("--gains", default=None, help="gain schedule .parm (default: designed)")
+    p.add_argument("--vehicle", default=None,
+                   help="lockstep: vehicle TOML file (default: bat35); --gains or the "
+                   "--params schedule must be made for it")  # fmt: skip
     p.add_argument("--params", action="append", default=None,
                    help=PARAMS_HELP + " (lockstep: over the gains and the rig.parm, e.g. a "
                    "TG_ENABLE 1 layer)")  # fmt: skip
