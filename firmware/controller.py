@@ -290,9 +290,10 @@ class MultivariablePI:
         self.Kp = np.asarray(Kp, dtype=np.float64).astype(self.dtype)
         ki = np.asarray(Ki, dtype=np.float64)
         held = self.Ki.astype(np.float64) @ self.integral.astype(np.float64)
-        self.integral = (np.linalg.pinv(ki) @ held).astype(self.dtype)
+        ki_pinv = np.linalg.pinv(ki)  # once for both: the schedule task's dearest call
+        self.integral = (ki_pinv @ held).astype(self.dtype)
         self.Ki = ki.astype(self.dtype)
-        self.Ki_pinv = np.linalg.pinv(ki).astype(self.dtype)
+        self.Ki_pinv = ki_pinv.astype(self.dtype)
         self.x0 = np.asarray(x0, dtype=np.float64).astype(self.dtype)
 
     def reset(self) -> None:

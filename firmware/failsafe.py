@@ -252,6 +252,21 @@ class FailsafeManager:
 
         return hook
 
+    def vehicle_frame_hook_source(self, name: str, fs: str) -> list[str]:
+        """:meth:`vehicle_frame_hook`'s statements for frames of ``name``, over the frame's
+        time ``t`` and this manager by the name ``fs``: a generated frame path runs them in
+        line (13 frames a period, one call each saved). ``window_ids`` is read each time:
+        the windows replace it."""
+        lines = [f"{fs}.last_vehicle_us = t"]
+        if name in FAST_FRAMES:
+            count = f"window[{name!r}] = window.get({name!r}, 0) + 1"
+            lines += [f"window = {fs}.window_ids", count]
+        elif name == "Anemometer":
+            lines.append(f"{fs}.wind_last_us = t")
+        if name.startswith("LoadCell"):
+            lines.append(f"{fs}.lc_last_us[{int(name[8]) - 1}] = t")
+        return lines
+
     def on_junk_frame(self) -> None:
         self.window_junk += 1
 

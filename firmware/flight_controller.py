@@ -474,9 +474,9 @@ class FlightController:
             return ["if not self.realtime:", f"    self.on_sync(int(v{i}[0]), int(v{i}[1]))"]
         if name == "Rig_Link_Cut":
             return ["if self.mavlink is not None:", f"    self.mavlink.set_cut(bool(v{i}[0]))"]
-        scope[f"hook{i}"] = self.fs.vehicle_frame_hook(name)
+        scope["fs"] = self.fs
         lines = ["t = self.now_us if not self.realtime else int(_monotonic() * 1e6)"]
-        handle = [f"hook{i}(t)"]
+        handle = self.fs.vehicle_frame_hook_source(name, "fs")  # the failsafes' frame hook
         handler = self._handlers.get(name)
         if handler is not None:
             scope[f"handler{i}"], scope["d2r"] = handler[0], math.pi / 180.0

@@ -113,23 +113,26 @@ class Scheduler:
                 st.missed_deadlines += 1
             if self.record_jitter:
                 st.jitter_us.append(late)
-        loop_start = self.exec_clock()
+        # the loop's constants in locals (a tick runs every period; the same arithmetic)
+        clock, cpu, period = self.exec_clock, self.cpu_clock, self.period_us
+        half_period = 0.5 * period
+        horizon = now_us + half_period
+        loop_start = clock()
         for task in self.tasks:
             if task.next_due_us is None:
                 task.next_due_us = now_us
-            if now_us + 0.5 * self.period_us < task.next_due_us:
+            if horizon < task.next_due_us:
                 continue
-            cpu = self.cpu_clock
             c0 = cpu() if cpu is not None else 0
-            t0 = self.exec_clock()
+            t0 = clock()
             # When the task starts, in scheduling time. In real time the work of the tasks
             # before it in this tick delays it too (a task starved by a long one ahead of it
             # starts late); in lockstep simulated time stands still within a tick.
             start_us = now_us if due_us is None else now_us + (t0 - loop_start) / 1000.0
-            if start_us - task.next_due_us >= self.period_us:
+            if start_us - task.next_due_us >= period:
                 task.slips += 1
             task.fn(now_us)
-            dt_us = (self.exec_clock() - t0) / 1000.0
+            dt_us = (clock() - t0) / 1000.0
             if cpu is not None:
                 c_us = (cpu() - c0) / 1000.0
                 if task.cpu_max_us is None or c_us > task.cpu_max_us:
@@ -143,9 +146,9 @@ class Scheduler:
             # Next due time on the task's own grid, skipping missed slots (counted as slips).
             interval = 1e6 / task.rate_hz
             task.next_due_us += interval
-            while task.next_due_us + 0.5 * self.period_us <= now_us:
+            while task.next_due_us + half_period <= now_us:
                 task.next_due_us += interval
-        loop_us = (self.exec_clock() - loop_start) / 1000.0
+        loop_us = (clock() - loop_start) / 1000.0
         st.busy_us += loop_us
         st.max_loop_us = max(st.max_loop_us, loop_us)
         if loop_us > self.period_us:
