@@ -31,7 +31,7 @@ def test_hook_source_matches_on_vehicle_frame_for_every_message():
         exec(f"def hook(t):\n{body}\n", scope)  # noqa: S102
         hooks[name] = scope["hook"]
     t = 1_000
-    for round_ in range(3):
+    for _ in range(3):
         for name in names:
             t += 10_000
             by_method.on_vehicle_frame(name, t)
