@@ -360,13 +360,25 @@ class Estimator:
         last = self.last
         return [math.inf if last[s] is None else (t_us - last[s]) * 1e-6 for s in sources]
 
+    def encoder_ages(self, t_us: int) -> tuple[float, float, float]:
+        """:meth:`age_s` of the three winch encoders (the drive-tracking monitor's, every
+        period), written out."""
+        last = self.last
+        e1, e2, e3 = last["enc1"], last["enc2"], last["enc3"]
+        return (
+            math.inf if e1 is None else (t_us - e1) * 1e-6,
+            math.inf if e2 is None else (t_us - e2) * 1e-6,
+            math.inf if e3 is None else (t_us - e3) * 1e-6,
+        )
+
     def age_s(self, source: str, t_us: int) -> float:
         last = self.last[source]
         return math.inf if last is None else (t_us - last) * 1e-6
 
     def health(self, t_us: int) -> dict[str, float]:
         """Age of every input in seconds (inf: never received)."""
-        return {s: self.age_s(s, t_us) for s in SOURCES}
+        last = self.last  # age_s of each, written out
+        return {s: math.inf if (v := last[s]) is None else (t_us - v) * 1e-6 for s in SOURCES}
 
     def ready(self) -> bool:
         """All inputs have been received and the filters started on real measurements."""

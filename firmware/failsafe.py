@@ -110,6 +110,19 @@ class FailsafeInputs:
     gcs_lost: bool
     setpoint: tuple | None
 
+    @classmethod
+    def of(cls, **fields):
+        """The same snapshot as the constructor's (every field by name), made without its
+        frozen-field checks (the failsafe task makes one 20 times a second)."""
+        if fields.keys() != _FAILSAFE_INPUT_FIELDS:
+            return cls(**fields)  # the constructor's error
+        inputs = object.__new__(cls)
+        inputs.__dict__.update(fields)
+        return inputs
+
+
+_FAILSAFE_INPUT_FIELDS = FailsafeInputs.__annotations__.keys()
+
 
 @dataclass(frozen=True)
 class DriveTrackInputs:
@@ -131,6 +144,17 @@ class DriveTrackInputs:
     encoder_age_s: tuple
     line_speed: tuple
     line_speed_sent: tuple
+
+    @classmethod
+    def of(cls, now_us, armed, drive_state, encoder_age_s, line_speed, line_speed_sent):
+        """The same snapshot as the constructor's, made without its frozen-field checks
+        (made every control period: a fifth of the constructor's time)."""
+        inputs = object.__new__(cls)
+        inputs.__dict__.update(
+            now_us=now_us, armed=armed, drive_state=drive_state, encoder_age_s=encoder_age_s,
+            line_speed=line_speed, line_speed_sent=line_speed_sent,
+        )  # fmt: skip
+        return inputs
 
 
 @dataclass
@@ -204,6 +228,8 @@ class FailsafeManager:
         self.bus_dup = 1.0
         self.junk_rate = 0.0
         self.track = [0.0, 0.0, 0.0]  # m: leaky integral of modelled - measured line speed
+        self._track_key = None  # track_drives' constants: (leak, lag, FS_DRV_TMO) of the key
+        self._track_consts = ()
         self.v_model = [0.0, 0.0, 0.0]  # m/s: the drive model's line speed
         self.error_since_us: list[int | None] = [None, None, None]
         self.lc_last_us: list[int | None] = [None, None, None]
@@ -543,22 +569,29 @@ class FailsafeManager:
         """Every control tick, before the new commands: the drive model (the first-order
         lag WNCH_TAU of the line speed behind its command) follows the commands sent, and
         the leaky integral of model minus measured speed is the line's tracking error."""
-        leak = math.exp(-dt / TRACK_LEAK_S)
-        lag = 1.0 - math.exp(-dt / self.p["WNCH_TAU"])
-        for i, state in enumerate(inputs.drive_state):
-            measured = inputs.line_speed[i]
-            live = (
-                inputs.armed and state == AXIS_STATE_CLOSED_LOOP_CONTROL
-                and i not in self.idle_winches and not self.lock
+        p = self.p
+        version = getattr(p, "version", None)
+        key = (version, dt)
+        if version is None or key != self._track_key:  # again when a parameter has changed
+            self._track_consts = (
+                math.exp(-dt / TRACK_LEAK_S), 1.0 - math.exp(-dt / p["WNCH_TAU"]), p["FS_DRV_TMO"]
             )  # fmt: skip
-            if live and inputs.encoder_age_s[i] <= self.p["FS_DRV_TMO"]:
-                self.track[i] = self.track[i] * leak + (self.v_model[i] - measured) * dt
+            self._track_key = key
+        leak, lag, tmo = self._track_consts
+        track, v_model, idle = self.track, self.v_model, self.idle_winches
+        armed_unlocked = inputs.armed and not self.lock
+        ages, speeds, sent = inputs.encoder_age_s, inputs.line_speed, inputs.line_speed_sent
+        for i, state in enumerate(inputs.drive_state):
+            measured = speeds[i]
+            live = armed_unlocked and state == AXIS_STATE_CLOSED_LOOP_CONTROL and i not in idle
+            if live and ages[i] <= tmo:
+                track[i] = track[i] * leak + (v_model[i] - measured) * dt
             else:
-                self.track[i] = 0.0
+                track[i] = 0.0
             # the command sent last tick is the one the drive follows now
-            self.v_model[i] += lag * (inputs.line_speed_sent[i] - self.v_model[i])
+            v_model[i] += lag * (sent[i] - v_model[i])
             if not live:
-                self.v_model[i] = measured
+                v_model[i] = measured
 
     def _on_detect(self, r: Rule) -> None:
         severity = "warning" if r.action in ("warn", "fallback") else "critical"

@@ -189,6 +189,7 @@ class FlightController:
         self.manual_rate = np.zeros(3)
         self.commands = np.zeros(3)  # line speed, m/s
         self.line_speed_sent = np.zeros(3)  # what the last Set_Input_Vel frames said, m/s
+        self._sent = (0.0, 0.0, 0.0)  # the same as a tuple of floats
         self.setpoint_rate = [0.0, 0.0, 0.0]  # the set-point ramp's rates this tick
         self._alt_speed = 0.0  # the altitude set-point's speed (CTL_ALT_ACC > 0), m/s
         self._alt_accel = 0.0  # CTL_ALT_ACC, cached with the ramp rates
@@ -711,22 +712,25 @@ class FlightController:
             self.target = tuple(self.setpoint)
         target = self._pitch_limited(self.fs.target(self.target))
         rates = self._ramp_rates()
-        for i in range(3):
-            if i == 0 and self._alt_accel > 0.0:  # CTL_ALT_ACC: the climb eased in and out
-                move, self._alt_speed = shaped_step(self.setpoint[0], self._alt_speed,
-                                                    target[0], rates[0], self._alt_accel,
-                                                    self.dt)  # fmt: skip
-            else:
-                step = rates[i] * self.dt
-                move = max(-step, min(step, target[i] - self.setpoint[i]))
-                if i == 0:  # kept for a limit the wind schedule may turn on mid-climb
-                    self._alt_speed = move / self.dt
-            if i == 0:
-                move = self._alt_leashed(move)
-                if move == 0.0:
-                    self._alt_speed = 0.0  # held by the leash: it starts again from rest
-            self.setpoint_rate[i] = move / self.dt  # the reference feed-forward's rate
-            self.setpoint[i] += move
+        sp, sp_rate, dt = self.setpoint, self.setpoint_rate, self.dt
+        # the altitude: eased in and out with CTL_ALT_ACC, held by the leash
+        if self._alt_accel > 0.0:
+            move, self._alt_speed = shaped_step(sp[0], self._alt_speed, target[0], rates[0],
+                                                self._alt_accel, dt)  # fmt: skip
+        else:
+            step = rates[0] * dt
+            move = max(-step, min(step, target[0] - sp[0]))
+            self._alt_speed = move / dt  # kept for a limit the wind schedule may turn on mid-climb
+        move = self._alt_leashed(move)
+        if move == 0.0:
+            self._alt_speed = 0.0  # held by the leash: it starts again from rest
+        sp_rate[0] = move / dt  # the reference feed-forward's rate
+        sp[0] += move
+        for i in (1, 2):  # pitch and roll
+            step = rates[i] * dt
+            move = max(-step, min(step, target[i] - sp[i]))
+            sp_rate[i] = move / dt
+            sp[i] += move
 
     def _alt_leashed(self, move: float) -> float:
         """The altitude ramp's step, or 0 while the vehicle lags the set-point by more than
@@ -816,6 +820,7 @@ class FlightController:
         # Python floats of the float64 commands: the same quotients as numpy's scalars
         sent = [v if live and i not in idle else 0.0 for i, v in enumerate(self.commands.tolist())]
         self.line_speed_sent[:] = sent
+        self._sent = tuple(sent)  # the same floats, as the drive-tracking inputs take them
         v0, v1, v2 = sent
         # the three Set_Input_Vel frames (Input_Vel, Input_Torque_FF) in one generated call
         frames = self._input_vel_frames([v0 / mpr, 0.0, v1 / mpr, 0.0, v2 / mpr, 0.0])
@@ -931,16 +936,16 @@ class FlightController:
     def _failsafe_inputs(self, now_us: int) -> FailsafeInputs:
         """The snapshot the failsafe rules read (:class:`firmware.failsafe.FailsafeInputs`)."""
         est = self.est
-        return FailsafeInputs(
+        d0, d1, d2 = self.drives
+        return FailsafeInputs.of(
             now_us=now_us,
             sensor_age_s=est.health(now_us),
             sensor_why=dict(self.sensor_why),
-            drive_heartbeat_us=tuple(d.last_heartbeat_us for d in self.drives),
-            drive_error_seen=tuple(d.error_seen for d in self.drives),
-            tensions=tuple(float(t) for t in self.tensions),
-            line_slip_m=tuple(
-                float(est.len_correction[i] - est.len_correction_ref[i]) for i in range(3)
-            ),
+            drive_heartbeat_us=(d0.last_heartbeat_us, d1.last_heartbeat_us, d2.last_heartbeat_us),
+            drive_error_seen=(d0.error_seen, d1.error_seen, d2.error_seen),
+            tensions=tuple(map(float, self.tensions)),
+            # the same differences as element by element (IEEE subtraction)
+            line_slip_m=tuple((est.len_correction - est.len_correction_ref).tolist()),
             wind_raw=getattr(self, "wind_raw", None),
             alt_innov=est.alt_innov,
             att_innov=est.att_innov,
@@ -953,10 +958,9 @@ class FlightController:
         est, mpr = self.est, self.metres_per_rev
         v0, v1, v2 = est.enc_vel.tolist()  # Python floats: the same products
         d0, d1, d2 = self.drives
-        return DriveTrackInputs(  # positional: now_us, armed, drive_state, encoder_age_s,
+        return DriveTrackInputs.of(  # positional: now_us, armed, drive_state, encoder_age_s,
             now_us, self.armed, (d0.state, d1.state, d2.state),  # line_speed, line_speed_sent
-            tuple(est._ages(now_us, "enc1", "enc2", "enc3")), (v0 * mpr, v1 * mpr, v2 * mpr),
-            tuple(self.line_speed_sent.tolist()),
+            est.encoder_ages(now_us), (v0 * mpr, v1 * mpr, v2 * mpr), self._sent,
         )  # fmt: skip
 
     def _apply_failsafe(self, actions: FailsafeActions) -> None:
@@ -1039,13 +1043,14 @@ class FlightController:
             self._write_log_rows()
             self.log_file.flush()  # a killed process leaves its log up to the last second
         sp = self.setpoint or (math.nan,) * 3
-        h, th, ph = self.measured_outputs()
+        x = self.x_est.tolist()  # the estimate's floats at once: measured_outputs, the lines
         # the row's values now, its text with the second's other rows at the flush (in
         # lockstep; in real time at once, no second's formatting in one tick's task)
         self._log_rows.append(
             (
-                now_us * 1e-6, self.mode, int(self.armed), sp[0], sp[1], sp[2], h, th, ph,
-                *self.commands.tolist(), self.wind_f or 0.0, *self.x_est[LINE_LENGTHS].tolist(),
+                now_us * 1e-6, self.mode, int(self.armed), sp[0], sp[1], sp[2],
+                -x[ZD], x[THETA], x[PHI], *self.commands.tolist(), self.follower.wind_f or 0.0,
+                *x[LINE_LENGTHS],
             )
         )  # fmt: skip
         if self.realtime:
