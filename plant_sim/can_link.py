@@ -23,6 +23,7 @@ from firmware.can.codegen import (
     CodegenError,
     MessageCodec,
     compile_database,
+    compile_frames_unpack,
     compile_slot_frames,
     field_layout,
 )
@@ -187,6 +188,13 @@ class PlantCodec:
             return frames(buf.tobytes())
 
         return packer
+
+    def frames_unpacker(self, codecs: list[MessageCodec]):
+        """``unpack_frames(frames) -> tuple | None``: the values of a run of frames of the
+        messages ``codecs``, in that order, decoded by one generated call
+        (:func:`~firmware.can.codegen.compile_frames_unpack`; None when the run is not
+        exactly such frames)."""
+        return compile_frames_unpack(codecs)[0]
 
     def decode(self, msg: can.Message):
         """(name, signals) of a frame, or None (counted) for unknown, error or bad frames."""

@@ -390,6 +390,9 @@ class PlantNode:
         for n in (1, 2, 3):
             mc = self.codec.compiled[f"Winch{n}_Set_Input_Vel"]
             self._input_vel[mc.frame_id] = (mc, n, mc.signals.index("Input_Vel"))
+        # ids of a run of three Set_Input_Vel -> (its generated unpacker, (node, index of
+        # Input_Vel) of each): :meth:`receive_frames`' lean path, made as runs are seen
+        self._vel_runs: dict[tuple, tuple] = {}
         self.rows = None
         self._file = None
         # truth rows not yet written (end_period): each row's state in _pending_states (its
@@ -427,6 +430,36 @@ class PlantNode:
         for m in self.frames:  # the same frames: nothing changes but time
             bus.send(m)
 
+    def receive_frames(self, frames) -> None:
+        """:meth:`receive` of each of ``frames``, in order (a period's, drained at once).
+        A run of three winch Set_Input_Vel frames (the firmware's answer to a sync, any
+        nodes in any order) is checked and decoded by one generated call, then each frame
+        takes the lean path :meth:`receive` gives it; any other run goes frame by frame."""
+        if len(frames) == 3 and self.plant.injector is None:
+            f0, f1, f2 = frames
+            ids = (f0.arbitration_id, f1.arbitration_id, f2.arbitration_id)
+            run = self._vel_runs.get(ids)
+            if run is None:
+                run = self._vel_run(ids)
+            decoded = run[0](frames) if run else None
+            if decoded is not None:
+                for msg, (n, i_vel), values in zip(frames, run[1], decoded, strict=True):
+                    self._input_vel_value(msg, n, values[i_vel])
+                return
+        for msg in frames:
+            self.receive(msg)
+
+    def _vel_run(self, ids: tuple):
+        """:meth:`receive_frames`' decoder of a run of Set_Input_Vel frames with ``ids``
+        (kept by them), or False (kept too) where an id is not a winch's Set_Input_Vel."""
+        vels = [self._input_vel.get(i) for i in ids]
+        run = False
+        if all(v is not None for v in vels):
+            unpack = self.codec.frames_unpacker([mc for mc, _, _ in vels])
+            run = (unpack, tuple((n, i_vel) for _, n, i_vel in vels))
+        self._vel_runs[ids] = run
+        return run
+
     def receive(self, msg) -> None:
         vel = self._input_vel.get(msg.arbitration_id)
         if (
@@ -434,19 +467,28 @@ class PlantNode:
             and not (msg.is_error_frame or msg.is_remote_frame or msg.is_fd)
             and msg.is_extended_id == vel[0].is_extended and len(msg.data) == vel[0].length
         ):  # fmt: skip
-            # The lean path of a winch's Set_Input_Vel (the general one below, written out)
             mc, n, i_vel = vel
-            if self.stale[n] > 0:
-                self.stale[n] -= 1
-                self.stale_commands += 1
-                return
-            self.received[n] += 1
-            p = self.plant
-            if not p.drives[n - 1].silent:
-                p.pending.append((p.k + p.cmd_latency, n, float(mc.unpack(msg.data)[i_vel])))
-                self.answered_nodes.add(n)
-                return
-            self.received[n] -= 1  # a silent drive: the general path, from the start
+            self._input_vel_value(msg, n, mc.unpack(msg.data)[i_vel])
+            return
+        self._receive_general(msg)
+
+    def _input_vel_value(self, msg, n: int, value: float) -> None:
+        """The lean path of winch ``n``'s Set_Input_Vel ``msg`` of Input_Vel ``value`` (the
+        general one, :meth:`_receive_general`, written out), no fault injector running."""
+        if self.stale[n] > 0:
+            self.stale[n] -= 1
+            self.stale_commands += 1
+            return
+        self.received[n] += 1
+        p = self.plant
+        if not p.drives[n - 1].silent:
+            p.pending.append((p.k + p.cmd_latency, n, float(value)))
+            self.answered_nodes.add(n)
+            return
+        self.received[n] -= 1  # a silent drive: the general path, from the start
+        self._receive_general(msg)
+
+    def _receive_general(self, msg) -> None:
         dec = self.codec.decode(msg)
         if dec is None:
             return

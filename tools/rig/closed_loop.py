@@ -120,8 +120,7 @@ def run_in_process(
             while frames := fw_drain():
                 fc.on_frames(frames)
             while frames := plant_drain():
-                for m in frames:
-                    node.receive(m)
+                node.receive_frames(frames)
             if not node.answered():
                 raise RuntimeError(f"firmware did not answer sync {k}")
             node.end_period()
