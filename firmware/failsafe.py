@@ -246,6 +246,7 @@ class FailsafeManager:
         self.last_us: int | None = None
         self.rules = self._rules()
         self._by_name = {r.name: r for r in self.rules}
+        self._relieve_rules = [r for r in self.rules if r.action == "relieve"]
         self.enabled = bool(p["FS_ENABLE"])
         self.wall_lost = False  # "CAN bus silent" raised on wall time (lockstep)
 
@@ -493,7 +494,7 @@ class FailsafeManager:
         silent = self._by_name["CAN bus silent"]
         changed = False
         for r in self.rules:
-            if r.consequence_of_bus and silent.active:
+            if silent.active and r.consequence_of_bus:
                 r.since_us = None  # consequences of the silence are not separate faults
                 continue
             detail = r.condition(now_us)
@@ -527,7 +528,7 @@ class FailsafeManager:
                             f"{(now_us - r.detected_us) * 1e-6:.1f} s",
                             "notice",
                         )
-        if changed or any(r.active and r.action == "relieve" for r in self.rules):
+        if changed or any(r.active for r in self._relieve_rules):
             self._apply()
         return self._actions
 
