@@ -48,6 +48,7 @@ from .failsafe import (
     FailsafeManager,
 )
 from .gain_schedule import GainSchedule
+from .log_text import decimals_of, format_rows
 from .mavlink.contract import HOLD, MANUAL, MODE_NAMES, RECOVER, STANDBY, TRACK
 from .parameters import ParamStore
 from .schedule_follower import SCHEDULE_PERIOD, ScheduleFollower
@@ -116,6 +117,8 @@ _arbitration_id = operator.attrgetter("arbitration_id")
 #: ``csv.writer`` wrote for the row of ``f"{v:.4f}"``-style strings and the mode and armed
 #: integers (no field needs quoting; the writer's line end is "\r\n").
 LOG_ROW = "%.3f,%d,%d,%.4f,%.6f,%.6f,%.4f,%.6f,%.6f,%.5f,%.5f,%.5f,%.3f,%.4f,%.4f,%.4f\r\n"
+LOG_DECIMALS = decimals_of(LOG_ROW)  # the row's fields for the compiled formatter
+LOG_ROWS_COMPILED = 8  # from this many rows a flush formats them by one compiled call
 
 
 @dataclass
@@ -225,6 +228,7 @@ class FlightController:
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
             self.log_file = (log_dir / "firmware_log.csv").open("w", newline="")
+            format_rows([(0.0,) * len(LOG_DECIMALS)], LOG_DECIMALS, LOG_ROW)  # compiled now
             self.log_writer = csv.writer(self.log_file)
             self.log_writer.writerow(
                 [
@@ -1059,9 +1063,12 @@ class FlightController:
     def _write_log_rows(self) -> None:
         """The log rows kept since the last flush into the file, formatted together (the
         same bytes as one write a row)."""
-        if self._log_rows:
-            self.log_file.write("".join([LOG_ROW % row for row in self._log_rows]))
-            self._log_rows.clear()
+        rows = self._log_rows
+        if len(rows) >= LOG_ROWS_COMPILED:  # a second's (lockstep): log_text, byte for byte
+            self.log_file.write(format_rows(rows, LOG_DECIMALS, LOG_ROW))
+        elif rows:  # real time: each tick's row (one compiled call would cost more)
+            self.log_file.write("".join([LOG_ROW % row for row in rows]))
+        rows.clear()
 
     # ------------------------------------------------------------------ loops
     def run_lockstep(self, stop=lambda: False, idle_timeout_s: float | None = None) -> None:
