@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from firmware.log_text import write_fixed
+
 from .jit import jit
 
 _POW5_INV_BITCOUNT = 125
@@ -318,3 +320,195 @@ def reprs(values: np.ndarray) -> list[str]:
     out = np.empty(25 * values.size + values.shape[0] + 1, dtype=np.uint8)
     n = write_rows(values, out)
     return out[:n].tobytes().decode("ascii").split("\n")[:-1]
+
+
+# ---------------------------------------------------------------- truth.csv's rows whole
+#: 10^p, p = 0..19 (10^19 < 2^64): the scales of :func:`write_general6`
+_POW10_64 = np.array([10**p for p in range(20)], dtype=np.uint64)
+
+
+@jit
+def _scaled_round(m, s, p):
+    """round(m 10^p / 2^s), an exact tie to even, for m < 2^53, 10^p < 2^64 and
+    33 <= s < 128 (m 10^p in 128 bits; the result below 2^64)."""
+    hi, lo = _umul128(m & _M32, m >> _U32, _POW10_64[p])
+    us = np.uint64(s)
+    if s >= 64:
+        q = hi >> (us - np.uint64(64))
+        r_hi = hi & ((_U64_1 << (us - np.uint64(64))) - _U64_1)
+        r_lo = lo
+        half_hi = _U64_0 if s == 64 else _U64_1 << (us - np.uint64(65))
+        half_lo = (_U64_1 << np.uint64(63)) if s == 64 else _U64_0
+    else:
+        q = (lo >> us) | (hi << (np.uint64(64) - us))
+        r_hi = _U64_0
+        r_lo = lo & ((_U64_1 << us) - _U64_1)
+        half_hi = _U64_0
+        half_lo = _U64_1 << (us - _U64_1)
+    above = r_hi > half_hi or (r_hi == half_hi and r_lo > half_lo)
+    tie = r_hi == half_hi and r_lo == half_lo
+    if above or (tie and (q & _U64_1) != _U64_0):
+        q += _U64_1
+    return q
+
+
+@jit
+def write_general6(x, bits, out, pos):
+    """``"%.6g" % x`` of the float64 ``x`` (its IEEE bits ``bits``) as ASCII into ``out``
+    from ``pos``; returns the position after it, or -1 (nothing written) for a value it
+    does not write: nonzero with a decimal exponent (of its six digits) outside -14..5.
+
+    Python's ``%.6g`` is ``dtoa`` in mode 2: the exact value rounded to 6 significant
+    digits (a tie to even); exponent notation (``1.5e-05``, two exponent digits at
+    least) for an exponent below -4 or from 6 on, else positional; trailing zeros and a
+    bare point dropped; ``0``, ``-0``, ``nan``, ``inf``, ``-inf``. The digits here: q =
+    round(|x| 10^(5 - X)) by exact integers (|x| = m 2^-s), the exponent X found from
+    ``log10`` and put right by the rule 10^5 <= q < 10^6."""
+    negative = (bits >> np.uint64(63)) != _U64_0
+    if x != x:
+        out[pos], out[pos + 1], out[pos + 2] = 110, 97, 110  # nan
+        return pos + 3
+    if x == np.inf or x == -np.inf:
+        if negative:
+            out[pos] = 45
+            pos += 1
+        out[pos], out[pos + 1], out[pos + 2] = 105, 110, 102  # inf
+        return pos + 3
+    if x == 0.0:
+        if negative:
+            out[pos] = 45
+            pos += 1
+        out[pos] = _ZERO
+        return pos + 1
+    a = abs(x)
+    if not (1e-15 < a < 1e6):
+        return -1
+    biased = np.int64((bits >> np.uint64(52)) & np.uint64(0x7FF))
+    frac = bits & ((_U64_1 << np.uint64(52)) - _U64_1)
+    m = frac | (_U64_1 << np.uint64(52))  # normal: 1e-15 is far above the subnormals
+    s = 1075 - biased  # |x| = m 2^-s, 33 <= s < 103 here
+    e10 = np.int64(np.floor(np.log10(a)))
+    if e10 > 5 or e10 < -14:
+        e10 = 5 if e10 > 5 else -14
+    q = _scaled_round(m, s, 5 - e10)
+    if q >= np.uint64(1000000):
+        e10 += 1
+        if e10 > 5:
+            return -1
+        q = _scaled_round(m, s, 5 - e10)
+    elif q < np.uint64(100000):
+        e10 -= 1
+        if e10 < -14:
+            return -1
+        q = _scaled_round(m, s, 5 - e10)
+    if q < np.uint64(100000) or q >= np.uint64(1000000):
+        return -1  # (cannot happen: X from log10 is off by one at most)
+    digits = np.empty(6, dtype=np.uint8)
+    for k in range(5, -1, -1):
+        digits[k] = np.uint8(np.uint64(_ZERO) + q % _U64_10)
+        q //= _U64_10
+    n = 6
+    while digits[n - 1] == _ZERO:  # the leading digit is not 0: stops at 1
+        n -= 1
+    if negative:
+        out[pos] = 45
+        pos += 1
+    if e10 < -4:  # exponent notation (e10 <= 5 always here)
+        out[pos] = digits[0]
+        pos += 1
+        if n > 1:
+            out[pos] = 46
+            pos += 1
+            for k in range(1, n):
+                out[pos] = digits[k]
+                pos += 1
+        e = -e10
+        out[pos], out[pos + 1] = 101, 45  # e-
+        out[pos + 2] = _ZERO + e // 10
+        out[pos + 3] = _ZERO + e % 10
+        return pos + 4
+    if e10 < 0:
+        out[pos], out[pos + 1] = _ZERO, 46  # 0.
+        pos += 2
+        for _ in range(-e10 - 1):
+            out[pos] = _ZERO
+            pos += 1
+        for k in range(n):
+            out[pos] = digits[k]
+            pos += 1
+        return pos
+    for k in range(e10 + 1):  # the integer digits
+        out[pos] = digits[k] if k < n else _ZERO
+        pos += 1
+    if n > e10 + 1:
+        out[pos] = 46
+        pos += 1
+        for k in range(e10 + 1, n):
+            out[pos] = digits[k]
+            pos += 1
+    return pos
+
+
+@jit
+def write_truth_rows(times, states, others, out, ends):
+    """``truth.csv``'s rows: row i is ``"%.3f" % times[i]``, the ``repr`` of each of
+    ``states[i]``, ``"%.6g"`` of each of ``others[i]``, joined by commas and ended by
+    "\\r\\n" (``hil_plant.TRUTH_ROW``), one after the other into ``out`` (uint8, at least
+    ``26 (m + k + 1)`` bytes a row). ``ends[i]`` is where row i ends, or -1 for a row
+    with a value :func:`write_general6` leaves out (not written: the caller formats it).
+    Returns the bytes written."""
+    state_bits, other_bits = states.view(np.uint64), others.view(np.uint64)
+    time_bits = times.view(np.uint64)
+    digits = np.empty(20, dtype=np.uint8)
+    pos = 0
+    for i in range(times.shape[0]):
+        start = pos
+        pos = write_fixed(time_bits[i], 3, out, pos)
+        if pos < 0:
+            pos = start
+            ends[i] = -1
+            continue
+        for j in range(states.shape[1]):
+            out[pos] = 44
+            pos = write_repr(states[i, j], state_bits[i, j], out, pos + 1, digits)
+        for j in range(others.shape[1]):
+            out[pos] = 44
+            pos = write_general6(others[i, j], other_bits[i, j], out, pos + 1)
+            if pos < 0:
+                break
+        if pos < 0:
+            pos = start
+            ends[i] = -1
+            continue
+        out[pos], out[pos + 1] = 13, 10
+        pos += 2
+        ends[i] = pos
+    return pos
+
+
+def truth_text(rows: list[tuple], states: np.ndarray, row_format: str) -> str:
+    """The text of ``truth.csv`` rows, ``"".join(row_format % (r[0], *state, *r[1:]))``
+    byte for byte, for ``rows`` (time, then the values written ``%.6g``) and ``states``
+    (float64 (n, m), written as ``repr``), ``row_format`` being ``"%.3f,"``, ``"%r,"`` m
+    times, the others' ``"%.6g"`` joined by commas, ``"\\r\\n"``: one compiled call for
+    them all (:func:`write_truth_rows`), ``row_format`` for a row it leaves out."""
+    if not rows:
+        return ""
+    values = np.array(rows, dtype=np.float64)
+    times = np.ascontiguousarray(values[:, 0])
+    others = np.ascontiguousarray(values[:, 1:])
+    states = np.ascontiguousarray(states, dtype=np.float64)
+    n = len(rows)
+    out = np.empty(n * 26 * (1 + states.shape[1] + others.shape[1]), dtype=np.uint8)
+    ends = np.empty(n, dtype=np.int64)
+    size = write_truth_rows(times, states, others, out, ends)
+    if ends.min() >= 0:  # every row written
+        return out[:size].tobytes().decode("ascii")
+    text, start = [], 0
+    for i, (row, end) in enumerate(zip(rows, ends.tolist(), strict=True)):
+        if end < 0:
+            text.append(row_format % (row[0], *states[i].tolist(), *row[1:]))
+        else:
+            text.append(out[start:end].tobytes().decode("ascii"))
+            start = end
+    return "".join(text)

@@ -64,7 +64,7 @@ from .can_link import BUS_LOST_ERRORS, PlantCodec, close_bus, open_bus, turntabl
 from .drives import DriveEmulator
 from .errors import PlantError
 from .fault_injection import FIRMWARE_COMMANDS, Fault, FaultInjector
-from .float_text import reprs
+from .float_text import reprs, truth_text
 from .integrator import rk4_step, rk4_steps
 from .scenario import Scenario, load_scenario
 from .sensors import FRAME_SIGNALS, N_VALUES, V_ENCODERS, V_TENSION, V_TENSION_TRUE, SensorSuite
@@ -405,6 +405,7 @@ class PlantNode:
             self.rows = csv.writer(self._file)
             self.rows.writerow(TRUTH_COLUMNS)
             reprs(self._pending_states[:1])  # compiled (or loaded) now, not in the first period
+            truth_text([(0.0,) * 8], self._pending_states[:1], TRUTH_ROW)
 
     def begin_period(self, bus) -> None:
         for n in self.stale:  # every copy of the last period's sync is answered, once
@@ -582,13 +583,19 @@ class PlantNode:
 
     def _write_pending(self) -> None:
         """The rows kept since the last flush into the file, formatted together (the same
-        bytes as one write a row: formatting a second's rows in one go is faster), the
-        states' ``repr`` by one compiled call (:func:`plant_sim.float_text.reprs`)."""
-        if self._pending:
-            states = reprs(self._pending_states[: len(self._pending)])
-            rows = zip(self._pending, states, strict=True)
+        bytes as one write a row: formatting a second's rows in one go is faster): a
+        second's whole rows by one compiled call (:func:`plant_sim.float_text.truth_text`),
+        a real-time period's row with its states' ``repr`` by one
+        (:func:`plant_sim.float_text.reprs`)."""
+        pending = self._pending
+        n = len(pending)
+        if n >= TRUTH_ROWS_COMPILED:
+            self._file.write(truth_text(pending, self._pending_states[:n], TRUTH_ROW))
+        elif n:
+            states = reprs(self._pending_states[:n])
+            rows = zip(pending, states, strict=True)
             self._file.write("".join([TRUTH_ROW_AROUND % (r[0], s, *r[1:]) for r, s in rows]))
-            self._pending.clear()
+        pending.clear()
 
     def close(self) -> None:
         if self._file:
@@ -638,6 +645,7 @@ TRUTH_ROW = "%.3f," + "%r," * len(STATE_NAMES) + ",".join(["%.6g"] * 7) + "\r\n"
 #: :data:`TRUTH_ROW` with its states' text, ``",".join(map(repr, state))``, as one ``%s``
 #: (the truth writer's: the states' text made by :func:`plant_sim.float_text.reprs`)
 TRUTH_ROW_AROUND = "%.3f,%s," + ",".join(["%.6g"] * 7) + "\r\n"
+TRUTH_ROWS_COMPILED = 8  # from this many rows a flush writes them by one compiled call
 
 
 def run(
