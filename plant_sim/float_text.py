@@ -353,10 +353,11 @@ def _scaled_round(m, s, p):
 
 
 @jit
-def write_general6(x, bits, out, pos):
+def write_general6(x, bits, out, pos, digits):
     """``"%.6g" % x`` of the float64 ``x`` (its IEEE bits ``bits``) as ASCII into ``out``
-    from ``pos``; returns the position after it, or -1 (nothing written) for a value it
-    does not write: nonzero with a decimal exponent (of its six digits) outside -14..5.
+    from ``pos`` (``digits``: 6 bytes of scratch at least); returns the position after
+    it, or -1 (nothing written) for a value it does not write: nonzero with a decimal
+    exponent (of its six digits) outside -14..5.
 
     Python's ``%.6g`` is ``dtoa`` in mode 2: the exact value rounded to 6 significant
     digits (a tie to even); exponent notation (``1.5e-05``, two exponent digits at
@@ -403,7 +404,6 @@ def write_general6(x, bits, out, pos):
         q = _scaled_round(m, s, 5 - e10)
     if q < np.uint64(100000) or q >= np.uint64(1000000):
         return -1  # (cannot happen: X from log10 is off by one at most)
-    digits = np.empty(6, dtype=np.uint8)
     for k in range(5, -1, -1):
         digits[k] = np.uint8(np.uint64(_ZERO) + q % _U64_10)
         q //= _U64_10
@@ -473,7 +473,7 @@ def write_truth_rows(times, states, others, out, ends):
             pos = write_repr(states[i, j], state_bits[i, j], out, pos + 1, digits)
         for j in range(others.shape[1]):
             out[pos] = 44
-            pos = write_general6(others[i, j], other_bits[i, j], out, pos + 1)
+            pos = write_general6(others[i, j], other_bits[i, j], out, pos + 1, digits)
             if pos < 0:
                 break
         if pos < 0:

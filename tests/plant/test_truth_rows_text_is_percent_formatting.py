@@ -17,7 +17,7 @@ from plant_sim.hil_plant import TRUTH_ROW
 
 def _general6(v: float) -> str | None:
     out = np.zeros(32, dtype=np.uint8)
-    n = write_general6(v, np.array([v]).view(np.uint64)[0], out, 0)
+    n = write_general6(v, np.array([v]).view(np.uint64)[0], out, 0, np.empty(6, np.uint8))
     return None if n < 0 else out[:n].tobytes().decode("ascii")
 
 
