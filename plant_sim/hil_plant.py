@@ -408,10 +408,14 @@ class PlantNode:
             truth_text([(0.0,) * 8], self._pending_states[:1], TRUTH_ROW)
 
     def begin_period(self, bus) -> None:
-        for n in self.stale:  # every copy of the last period's sync is answered, once
-            if self.lockstep:
-                self.stale[n] += max(0, self.copies - self.received[n])
-            self.received[n] = 0
+        received = self.received
+        if self.copies == 1 and received[1] and received[2] and received[3]:
+            received[1] = received[2] = received[3] = 0  # one copy, each answered: none owed
+        else:
+            for n in self.stale:  # every copy of the last period's sync is answered, once
+                if self.lockstep:
+                    self.stale[n] += max(0, self.copies - received[n])
+                received[n] = 0
         self.copies = 0
         self.frames = self.plant.frames(self.codec)
         self.answered_nodes = set()
