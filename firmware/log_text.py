@@ -48,7 +48,7 @@ def _write_uint(q, out, pos, min_digits):
 
 
 @jit
-def write_fixed(bits, decimals, out, pos):
+def _write_fixed(bits, decimals, out, pos):
     """``"%.{decimals}f" % v`` at ``out[pos]``, the double v given by its ``bits``
     (uint64), ``decimals`` 0-6; returns the position after it, or -1 when |v| >= 2^40
     (not written)."""
@@ -125,7 +125,7 @@ def fixed_rows(values, bits, decimals, out, ends):
     :data:`INTEGER`), one row after the other into ``out`` (``bits`` the values' uint64
     view) (uint8, at least
     ``n * m * ROW_BYTES_MAX`` bytes). ``ends[i]`` is where row i's text ends; a row with
-    a value this does not write (:func:`write_fixed`, :func:`_write_integer`) is left
+    a value this does not write (:func:`_write_fixed`, :func:`_write_integer`) is left
     out, ``ends[i]`` its start negated minus one, for the caller to format. Returns the
     bytes written."""
     pos = 0
@@ -136,7 +136,7 @@ def fixed_rows(values, bits, decimals, out, ends):
             if d == INTEGER:
                 pos = _write_integer(values[i, j], out, pos)
             else:
-                pos = write_fixed(bits[i, j], d, out, pos)
+                pos = _write_fixed(bits[i, j], d, out, pos)
             if pos < 0:
                 break
             out[pos] = 44  # ","

@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from firmware.log_text import write_fixed
-
 from .jit import jit
 
 _POW5_INV_BITCOUNT = 125
@@ -450,27 +448,23 @@ def write_general6(x, bits, out, pos, digits):
 
 
 @jit
-def write_truth_rows(times, states, others, out, ends):
-    """``truth.csv``'s rows: row i is ``"%.3f" % times[i]``, the ``repr`` of each of
-    ``states[i]``, ``"%.6g"`` of each of ``others[i]``, joined by commas and ended by
-    "\\r\\n" (``hil_plant.TRUTH_ROW``), one after the other into ``out`` (uint8, at least
-    ``26 (m + k + 1)`` bytes a row). ``ends[i]`` is where row i ends, or -1 for a row
-    with a value :func:`write_general6` leaves out (not written: the caller formats it).
-    Returns the bytes written."""
+def write_truth_rows(states, others, out, ends):
+    """``truth.csv``'s rows after their time: row i is the ``repr`` of each of
+    ``states[i]`` and ``"%.6g"`` of each of ``others[i]``, joined by commas and ended by
+    "\r\n" (``hil_plant.TRUTH_ROW`` after its ``"%.3f,"``), one after the other into
+    ``out`` (uint8, at least ``26 (m + k)`` bytes a row). ``ends[i]`` is where row i ends,
+    or -1 for a row with a value :func:`write_general6` leaves out (not written: the
+    caller formats it). Returns the bytes written."""
     state_bits, other_bits = states.view(np.uint64), others.view(np.uint64)
-    time_bits = times.view(np.uint64)
     digits = np.empty(20, dtype=np.uint8)
     pos = 0
-    for i in range(times.shape[0]):
+    for i in range(states.shape[0]):
         start = pos
-        pos = write_fixed(time_bits[i], 3, out, pos)
-        if pos < 0:
-            pos = start
-            ends[i] = -1
-            continue
         for j in range(states.shape[1]):
-            out[pos] = 44
-            pos = write_repr(states[i, j], state_bits[i, j], out, pos + 1, digits)
+            if j:
+                out[pos] = 44
+                pos += 1
+            pos = write_repr(states[i, j], state_bits[i, j], out, pos, digits)
         for j in range(others.shape[1]):
             out[pos] = 44
             pos = write_general6(others[i, j], other_bits[i, j], out, pos + 1, digits)
@@ -490,25 +484,29 @@ def truth_text(rows: list[tuple], states: np.ndarray, row_format: str) -> str:
     """The text of ``truth.csv`` rows, ``"".join(row_format % (r[0], *state, *r[1:]))``
     byte for byte, for ``rows`` (time, then the values written ``%.6g``) and ``states``
     (float64 (n, m), written as ``repr``), ``row_format`` being ``"%.3f,"``, ``"%r,"`` m
-    times, the others' ``"%.6g"`` joined by commas, ``"\\r\\n"``: one compiled call for
-    them all (:func:`write_truth_rows`), ``row_format`` for a row it leaves out."""
+    times, the others' ``"%.6g"`` joined by commas, ``"\r\n"``: all but the time by one
+    compiled call (:func:`write_truth_rows`), the time by ``%`` (``"%.3f,"``), and
+    ``row_format`` for a row the call leaves out."""
+    if not row_format.startswith(_TIME_FORMAT):
+        raise ValueError(f"{row_format!r}: a truth row starts with {_TIME_FORMAT!r}")
     if not rows:
         return ""
     values = np.array(rows, dtype=np.float64)
-    times = np.ascontiguousarray(values[:, 0])
     others = np.ascontiguousarray(values[:, 1:])
     states = np.ascontiguousarray(states, dtype=np.float64)
     n = len(rows)
-    out = np.empty(n * 26 * (1 + states.shape[1] + others.shape[1]), dtype=np.uint8)
+    out = np.empty(n * 26 * (states.shape[1] + others.shape[1]), dtype=np.uint8)
     ends = np.empty(n, dtype=np.int64)
-    size = write_truth_rows(times, states, others, out, ends)
-    if ends.min() >= 0:  # every row written
-        return out[:size].tobytes().decode("ascii")
-    text, start = [], 0
+    size = write_truth_rows(states, others, out, ends)
+    text = out[:size].tobytes().decode("ascii")
+    parts, start = [], 0
     for i, (row, end) in enumerate(zip(rows, ends.tolist(), strict=True)):
         if end < 0:
-            text.append(row_format % (row[0], *states[i].tolist(), *row[1:]))
+            parts.append(row_format % (row[0], *states[i].tolist(), *row[1:]))
         else:
-            text.append(out[start:end].tobytes().decode("ascii"))
+            parts += (_TIME_FORMAT % row[0], text[start:end])
             start = end
-    return "".join(text)
+    return "".join(parts)
+
+
+_TIME_FORMAT = "%.3f,"  # the time of a truth row (by %: the plant has no fixed-point kernel)
