@@ -64,7 +64,7 @@ from .can_link import BUS_LOST_ERRORS, PlantCodec, close_bus, open_bus, turntabl
 from .drives import DriveEmulator
 from .errors import PlantError
 from .fault_injection import FIRMWARE_COMMANDS, Fault, FaultInjector
-from .float_text import reprs
+from .float_text import reprs, truth_text
 from .integrator import rk4_step, rk4_steps
 from .scenario import Scenario, load_scenario
 from .sensors import FRAME_SIGNALS, N_VALUES, V_ENCODERS, V_TENSION, V_TENSION_TRUE, SensorSuite
@@ -390,6 +390,9 @@ class PlantNode:
         for n in (1, 2, 3):
             mc = self.codec.compiled[f"Winch{n}_Set_Input_Vel"]
             self._input_vel[mc.frame_id] = (mc, n, mc.signals.index("Input_Vel"))
+        # ids of a run of three Set_Input_Vel -> (its generated unpacker, (node, index of
+        # Input_Vel) of each): :meth:`receive_frames`' lean path, made as runs are seen
+        self._vel_runs: dict[tuple, tuple] = {}
         self.rows = None
         self._file = None
         # truth rows not yet written (end_period): each row's state in _pending_states (its
@@ -402,12 +405,17 @@ class PlantNode:
             self.rows = csv.writer(self._file)
             self.rows.writerow(TRUTH_COLUMNS)
             reprs(self._pending_states[:1])  # compiled (or loaded) now, not in the first period
+            truth_text([(0.0,) * 8], self._pending_states[:1], TRUTH_ROW)
 
     def begin_period(self, bus) -> None:
-        for n in self.stale:  # every copy of the last period's sync is answered, once
-            if self.lockstep:
-                self.stale[n] += max(0, self.copies - self.received[n])
-            self.received[n] = 0
+        received = self.received
+        if self.copies == 1 and received[1] and received[2] and received[3]:
+            received[1] = received[2] = received[3] = 0  # one copy, each answered: none owed
+        else:
+            for n in self.stale:  # every copy of the last period's sync is answered, once
+                if self.lockstep:
+                    self.stale[n] += max(0, self.copies - received[n])
+                received[n] = 0
         self.copies = 0
         self.frames = self.plant.frames(self.codec)
         self.answered_nodes = set()
@@ -427,6 +435,36 @@ class PlantNode:
         for m in self.frames:  # the same frames: nothing changes but time
             bus.send(m)
 
+    def receive_frames(self, frames) -> None:
+        """:meth:`receive` of each of ``frames``, in order (a period's, drained at once).
+        A run of three winch Set_Input_Vel frames (the firmware's answer to a sync, any
+        nodes in any order) is checked and decoded by one generated call, then each frame
+        takes the lean path :meth:`receive` gives it; any other run goes frame by frame."""
+        if len(frames) == 3 and self.plant.injector is None:
+            f0, f1, f2 = frames
+            ids = (f0.arbitration_id, f1.arbitration_id, f2.arbitration_id)
+            run = self._vel_runs.get(ids)
+            if run is None:
+                run = self._vel_run(ids)
+            decoded = run[0](frames) if run else None
+            if decoded is not None:
+                for msg, (n, i_vel), values in zip(frames, run[1], decoded, strict=True):
+                    self._input_vel_value(msg, n, values[i_vel])
+                return
+        for msg in frames:
+            self.receive(msg)
+
+    def _vel_run(self, ids: tuple):
+        """:meth:`receive_frames`' decoder of a run of Set_Input_Vel frames with ``ids``
+        (kept by them), or False (kept too) where an id is not a winch's Set_Input_Vel."""
+        vels = [self._input_vel.get(i) for i in ids]
+        run = False
+        if all(v is not None for v in vels):
+            unpack = self.codec.frames_unpacker([mc for mc, _, _ in vels])
+            run = (unpack, tuple((n, i_vel) for _, n, i_vel in vels))
+        self._vel_runs[ids] = run
+        return run
+
     def receive(self, msg) -> None:
         vel = self._input_vel.get(msg.arbitration_id)
         if (
@@ -434,19 +472,28 @@ class PlantNode:
             and not (msg.is_error_frame or msg.is_remote_frame or msg.is_fd)
             and msg.is_extended_id == vel[0].is_extended and len(msg.data) == vel[0].length
         ):  # fmt: skip
-            # The lean path of a winch's Set_Input_Vel (the general one below, written out)
             mc, n, i_vel = vel
-            if self.stale[n] > 0:
-                self.stale[n] -= 1
-                self.stale_commands += 1
-                return
-            self.received[n] += 1
-            p = self.plant
-            if not p.drives[n - 1].silent:
-                p.pending.append((p.k + p.cmd_latency, n, float(mc.unpack(msg.data)[i_vel])))
-                self.answered_nodes.add(n)
-                return
-            self.received[n] -= 1  # a silent drive: the general path, from the start
+            self._input_vel_value(msg, n, mc.unpack(msg.data)[i_vel])
+            return
+        self._receive_general(msg)
+
+    def _input_vel_value(self, msg, n: int, value: float) -> None:
+        """The lean path of winch ``n``'s Set_Input_Vel ``msg`` of Input_Vel ``value`` (the
+        general one, :meth:`_receive_general`, written out), no fault injector running."""
+        if self.stale[n] > 0:
+            self.stale[n] -= 1
+            self.stale_commands += 1
+            return
+        self.received[n] += 1
+        p = self.plant
+        if not p.drives[n - 1].silent:
+            p.pending.append((p.k + p.cmd_latency, n, float(value)))
+            self.answered_nodes.add(n)
+            return
+        self.received[n] -= 1  # a silent drive: the general path, from the start
+        self._receive_general(msg)
+
+    def _receive_general(self, msg) -> None:
         dec = self.codec.decode(msg)
         if dec is None:
             return
@@ -540,13 +587,19 @@ class PlantNode:
 
     def _write_pending(self) -> None:
         """The rows kept since the last flush into the file, formatted together (the same
-        bytes as one write a row: formatting a second's rows in one go is faster), the
-        states' ``repr`` by one compiled call (:func:`plant_sim.float_text.reprs`)."""
-        if self._pending:
-            states = reprs(self._pending_states[: len(self._pending)])
-            rows = zip(self._pending, states, strict=True)
+        bytes as one write a row: formatting a second's rows in one go is faster): a
+        second's whole rows by one compiled call (:func:`plant_sim.float_text.truth_text`),
+        a real-time period's row with its states' ``repr`` by one
+        (:func:`plant_sim.float_text.reprs`)."""
+        pending = self._pending
+        n = len(pending)
+        if n >= TRUTH_ROWS_COMPILED:
+            self._file.write(truth_text(pending, self._pending_states[:n], TRUTH_ROW))
+        elif n:
+            states = reprs(self._pending_states[:n])
+            rows = zip(pending, states, strict=True)
             self._file.write("".join([TRUTH_ROW_AROUND % (r[0], s, *r[1:]) for r, s in rows]))
-            self._pending.clear()
+        pending.clear()
 
     def close(self) -> None:
         if self._file:
@@ -596,6 +649,7 @@ TRUTH_ROW = "%.3f," + "%r," * len(STATE_NAMES) + ",".join(["%.6g"] * 7) + "\r\n"
 #: :data:`TRUTH_ROW` with its states' text, ``",".join(map(repr, state))``, as one ``%s``
 #: (the truth writer's: the states' text made by :func:`plant_sim.float_text.reprs`)
 TRUTH_ROW_AROUND = "%.3f,%s," + ",".join(["%.6g"] * 7) + "\r\n"
+TRUTH_ROWS_COMPILED = 8  # from this many rows a flush writes them by one compiled call
 
 
 def run(
