@@ -435,8 +435,8 @@ def add_parser(subparsers):
     p.add_argument("--minutes", type=float, default=10.0, help="real time: wall minutes")
     p.add_argument("--gains", default=None, help="gain schedule .parm (default: designed)")
     p.add_argument("--vehicle", default=None,
-                   help="lockstep: vehicle TOML file (default: bat35); --gains or the "
-                   "--params schedule must be made for it")  # fmt: skip
+                   help="lockstep: vehicle TOML file (default: bat35); give its schedule "
+                   "in --gains")  # fmt: skip
     p.add_argument("--params", action="append", default=None,
                    help=PARAMS_HELP + " (lockstep: over the gains and the rig.parm, e.g. a "
                    "TG_ENABLE 1 layer)")  # fmt: skip
