@@ -260,29 +260,10 @@ class FailsafeManager:
         if name.startswith("LoadCell"):
             self.lc_last_us[int(name[8]) - 1] = t_us
 
-    def vehicle_frame_hook(self, name: str):
-        """:meth:`on_vehicle_frame` for frames of ``name``, made once: ``hook(t_us)`` (the
-        per-frame path)."""
-        fast = name in FAST_FRAMES
-        wind = not fast and name == "Anemometer"
-        lc = int(name[8]) - 1 if name.startswith("LoadCell") else None
-
-        def hook(t_us: int) -> None:
-            self.last_vehicle_us = t_us
-            if fast:
-                ids = self.window_ids
-                ids[name] = ids.get(name, 0) + 1
-            elif wind:
-                self.wind_last_us = t_us
-            if lc is not None:
-                self.lc_last_us[lc] = t_us
-
-        return hook
-
     def vehicle_frame_hook_source(self, name: str, fs: str) -> list[str]:
-        """:meth:`vehicle_frame_hook`'s statements for frames of ``name``, over the frame's
-        time ``t`` and this manager by the name ``fs``: a generated frame path runs them in
-        line (13 frames a period, one call each saved). ``window_ids`` is read each time:
+        """:meth:`on_vehicle_frame`'s statements for frames of ``name``, over the frame's
+        time ``t`` and this manager by the name ``fs``: the generated frame paths run them
+        in line (13 frames a period, one call each saved). ``window_ids`` is read each time:
         the windows replace it."""
         lines = [f"{fs}.last_vehicle_us = t"]
         if name in FAST_FRAMES:

@@ -119,7 +119,7 @@ def run_design(design: str, vehicle, winds, turb_winds, minutes, seeds, scale, o
     step_s, flight_s = schedules(design, vehicle, winds, split_table)
     if layers and "CTL_WIND_FF" in layers:
         # a feed-forward layer is flown in the step test as in the turbulence flights
-        for d in {id(d): d for d in (*step_s, *flight_s)}.values():
+        for d in (*step_s, *flight_s):  # (the same list for a design with one schedule)
             d.extra["wind_ff"] = float(layers["CTL_WIND_FF"])
     # "firmware": the steps flown through the set-point path the design is flown with (the
     # ``--params`` layers over it), at each step's wind (the shaping may be scheduled on it)

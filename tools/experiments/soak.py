@@ -386,17 +386,15 @@ def format_soak(s: dict) -> str:
 
 
 def _handler(args) -> int:
+    from tools.cli_args import UsageError
+
     layers = checked_param_files(args)  # a bad --gains or --params refused before anything starts
     if not (math.isfinite(args.scale) and 0.0 <= args.scale <= 3.0):
-        from tools.cli_args import UsageError
-
         raise UsageError(f"--scale {args.scale:g}: expected a Dryden scale in [0, 3]")
     if args.vehicle:  # a bad vehicle file is refused before anything starts
         from plant_sim.vehicle import load_vehicle
 
         if args.realtime:
-            from tools.cli_args import UsageError
-
             raise UsageError("--vehicle: the lockstep soak's only (the real-time soak flies "
                              "the default vehicle)")  # fmt: skip
         load_vehicle(args.vehicle)
