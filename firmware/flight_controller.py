@@ -55,6 +55,7 @@ from .schedule_follower import SCHEDULE_PERIOD, ScheduleFollower
 from .scheduler import Scheduler, Task
 from .setpoint_shaping import shaped_step, shaping_at
 from .state_layout import LINE_LENGTHS, LU0, OUTPUT_C, PHI, THETA, ZD
+from .stall_guard import stall_guard
 from .tension_governor import TensionGovernor, hand_back
 from .turntable import TurntablePointer
 from .wind_schedule import high_wind_blend
@@ -662,9 +663,10 @@ class FlightController:
             if self.ctl._ref_feedforward:  # a ramp is the feed-forward's (controller)
                 for i, rate in enumerate(self.setpoint_rate):
                     self.ctl.hold_integral(i, rate != 0.0)
-            self.commands = self._governed(
-                self.ctl.step(x_ctl, self.setpoint, self._wind_dev(), self.setpoint_rate)
-            ).astype(np.float64)  # fmt: skip
+            u = self.ctl.step(x_ctl, self.setpoint, self._wind_dev(), self.setpoint_rate)
+            if self.p["SG_PITCH"] >= 0.0:
+                u = self._stall_guarded(u)
+            self.commands = self._governed(u).astype(np.float64)
         elif self.mode == MANUAL and self.armed:
             lim = self.p["WNCH_ACC_MAX"] * self.dt
             self.commands = self.commands + np.clip(self.manual_rate - self.commands, -lim, lim)
@@ -673,6 +675,15 @@ class FlightController:
             self.commands = self.commands + np.clip(-self.commands, -lim, lim)
         if self.realtime:
             self._send_commands()
+
+    def _stall_guarded(self, u):
+        """The law's commands through the stall guard (``firmware/stall_guard.py``), its
+        integral told what is sent where the guard acts."""
+        p = self.p
+        sent = stall_guard(u, self.x_est[THETA], p["SG_PITCH"], p["SG_GAIN"], self.ctl.speed_limit)
+        if sent is not u:
+            hand_back(self.ctl, u, sent)
+        return sent
 
     def _governed(self, u):
         """The controller's commands through the minimum-tension governor (TG_ENABLE 1;

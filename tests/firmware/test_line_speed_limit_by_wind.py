@@ -91,3 +91,18 @@ def test_law_and_governor_follow_the_wind_and_an_operator_turning_it_off():
     assert fc.on_param_set("WNCH_SPD_LW") is None
     assert fc.ctl.speed_limit == np.float32(1.0)
     assert fc.governor.speed_limit == np.float32(1.0)
+
+
+def test_bat_paper_soak_layer_ramps_to_full_speed_at_14_mps():
+    """The stored layer bat_paper flies the soak on (``slow_ramp_speed.parm``): 0.2 m/s to
+    5 m/s, then linear to 1 m/s at 14 m/s, by hand (0.8 m/s over 9 m/s of wind)."""
+    from pathlib import Path
+
+    layer = (Path(__file__).resolve().parents[2] / "tools/experiments/results/turbulence"
+             / "envelope/bat_paper-lqi-split/slow_ramp_speed.parm")  # fmt: skip
+    store = ParamStore()
+    store.load_parm(layer)
+    p = store.values
+    for wind, want in [(4.0, 0.2), (5.0, 0.2), (6.0, 0.2 + 0.8 / 9), (8.0, 0.2 + 0.8 * 3 / 9),
+                       (10.0, 0.2 + 0.8 * 5 / 9), (14.0, 1.0), (22.5, 1.0)]:  # fmt: skip
+        assert line_speed_limit(p, wind) == pytest.approx(want, abs=1e-12), wind
