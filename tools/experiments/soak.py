@@ -103,6 +103,20 @@ def soak_plan(hours: float, seed: int, scale: float = TURBULENCE,
     return {"scenario": scenario, "faults": faults, "commands": commands}
 
 
+def plan_until(plan: dict, stop_at: float) -> dict:
+    """The first ``stop_at`` s of a soak plan: the same wind, faults and commands (a
+    plan's draws depend on its hours, so a shorter plan is not its beginning), cut there.
+    A fault still running at ``stop_at`` is left out, as a fault the plan would not start.
+    For replaying the start of a long soak with other layers."""
+    sc = json.loads(json.dumps(plan["scenario"]))
+    sc["run"]["duration"] = float(stop_at)
+    sc["wind"]["steps"] = [w for w in sc["wind"]["steps"] if w["time"] < stop_at]
+    faults = [f for f in plan["faults"] if f["start"] + f["duration"] < stop_at]
+    sc["faults"] = [{k: v for k, v in f.items() if k != "case"} for f in faults]
+    commands = [c for c in plan["commands"] if c["time"] < stop_at]
+    return {"scenario": sc, "faults": faults, "commands": commands}
+
+
 def _case_setpoints(faults: list[dict], commands: list[dict]) -> list[dict]:
     """The operator's part of a case flown as the fault table flies it: a case with
     set-points (the drive stall, during a 5 m climb) gets them as commands at its start,
@@ -262,15 +276,19 @@ def _tension_rule(name: str) -> bool:
 def run_lockstep_soak(
     hours: float, seed: int, out_dir: Path, *, gains: str | None = None, log_rate: float = 10.0,
     progress=None, layers=(), scale: float = TURBULENCE, vehicle: str | None = None,
+    stop_at: float | None = None,
 ) -> dict:  # fmt: skip
     """The lockstep soak; ``layers`` (``--params`` files) over the gains and the rig
     calibration, in order (a later value wins); ``scale`` the Dryden scale; ``vehicle`` a
-    vehicle file (None: the default vehicle; the gains or layers must be made for it)."""
+    vehicle file (None: the default vehicle; the gains or layers must be made for it);
+    ``stop_at`` (s) flies only the start of the ``hours`` plan (:func:`plan_until`)."""
     from firmware.parameters import read_layers, read_parm
     from tools.rig.hil import prepare_params
 
     out_dir.mkdir(parents=True, exist_ok=True)
     plan = soak_plan(hours, seed, scale, vehicle)
+    if stop_at is not None:
+        plan = plan_until(plan, stop_at)
     path = out_dir / "scenario.toml"
     write_scenario(path, plan["scenario"])
     (out_dir / "plan.json").write_text(json.dumps(plan, indent=1))
@@ -291,14 +309,16 @@ def run_lockstep_soak(
     finally:
         op.close()
     wall = time.perf_counter() - t0
+    flown_h = sc.duration / 3600.0
     summary = {
-        "hours": hours,
+        "hours": flown_h,
+        "plan_hours": hours,
         "seed": seed,
         "turbulence_scale": float(scale),
         "vehicle": sc.vehicle_file or "default",
         "params": [str(p) for p in layers],
         "wall_seconds": wall,
-        "x_realtime": hours * 3600.0 / wall if wall > 0 else math.inf,
+        "x_realtime": flown_h * 3600.0 / wall if wall > 0 else math.inf,
         "error": error,
         "commands_sent": op.sent,
         "command_acks": op.acks,
@@ -356,7 +376,10 @@ def soak_failures(s: dict) -> list[str]:
 
 def format_soak(s: dict) -> str:
     lines = [
-        f"lockstep soak: {s['hours']:g} h simulated in {s['wall_seconds']:.0f} s "
+        f"lockstep soak: {s['hours']:g} h simulated"
+        + (f" (the first of a {s['plan_hours']:g} h plan)"
+           if s.get("plan_hours", s["hours"]) != s["hours"] else "")
+        + f" in {s['wall_seconds']:.0f} s "
         f"({s['x_realtime']:.1f}x real time), seed {s['seed']}, Dryden scale "
         f"{s.get('turbulence_scale', TURBULENCE):g}"
         + (f", --params {' '.join(s['params'])}" if s.get("params") else ""),
@@ -398,6 +421,12 @@ def _handler(args) -> int:
             raise UsageError("--vehicle: the lockstep soak's only (the real-time soak flies "
                              "the default vehicle)")  # fmt: skip
         load_vehicle(args.vehicle)
+    if args.stop_at is not None:
+        if args.realtime:
+            raise UsageError("--stop-at: the lockstep soak's only")
+        if not (math.isfinite(args.stop_at) and 0.0 < args.stop_at <= args.hours * 3600.0):
+            raise UsageError(f"--stop-at {args.stop_at:g}: expected seconds in (0, "
+                             f"{args.hours * 3600.0:g}], inside the --hours plan")  # fmt: skip
     out = Path(args.out)
     if args.realtime:
         from tools.experiments.soak_realtime import format_realtime_soak, run_realtime_soak
@@ -413,7 +442,7 @@ def _handler(args) -> int:
 
     s = run_lockstep_soak(args.hours, args.seed, out, gains=args.gains, log_rate=args.log_rate,
                           progress=progress, layers=layers, scale=args.scale,
-                          vehicle=args.vehicle)  # fmt: skip
+                          vehicle=args.vehicle, stop_at=args.stop_at)  # fmt: skip
     print(format_soak(s))
     why = soak_failures(s)
     print("PASS" if not why else "FAIL: " + "; ".join(why))
@@ -438,6 +467,9 @@ def add_parser(subparsers):
     p.add_argument("--params", action="append", default=None,
                    help=PARAMS_HELP + " (lockstep: over the gains and the rig.parm, e.g. a "
                    "TG_ENABLE 1 layer)")  # fmt: skip
+    p.add_argument("--stop-at", type=float, default=None,
+                   help="lockstep: s; fly only the start of the --hours plan (the same wind, "
+                   "faults and commands), to replay it with other layers")  # fmt: skip
     p.add_argument(
         "--scale",
         type=float,
