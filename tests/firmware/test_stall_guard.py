@@ -102,3 +102,15 @@ def test_in_the_loop(short_params, tmp_path):
     aft = low["ucmd_aft_stbd"] - off["ucmd_aft_stbd"]
     assert fore.min() < -0.05 and aft.max() > 0.02
     assert np.mean(low["theta"][-100:]) < np.mean(off["theta"][-100:]) - math.radians(0.3)
+
+
+def test_the_stored_layer():
+    """``turbulence/stall_guard.parm``, flown on both vehicles: 13 deg, 0.2 (m/s)/deg; at
+    14 deg the fore line is reeled in 0.2 m/s against the law."""
+    store = ParamStore()
+    store.load_parm(Path(__file__).resolve().parents[2] / "tools/experiments/results/turbulence/stall_guard.parm")
+    p = store.values
+    zero = np.zeros(3, dtype=F32)
+    assert stall_guard(zero, math.radians(13.0), p["SG_PITCH"], p["SG_GAIN"], 1.0) is zero
+    out = stall_guard(zero, math.radians(14.0), p["SG_PITCH"], p["SG_GAIN"], 1.0)
+    assert out.tolist() == pytest.approx([-0.2, 0.1, 0.1], abs=1e-6)
