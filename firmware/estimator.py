@@ -153,6 +153,16 @@ class Estimator:
                       z3.copy(), np.zeros(2), np.zeros(18), z33, z33, np.ones(3, dtype=bool),
                       0.0, 0.0, 0.0, True, True, 1.0, 1.0)  # fmt: skip
 
+    @staticmethod
+    def input_index(name: str, j: int = 0) -> int:
+        """Index in the measurements' one array (``_inputs``, which the frame inputs below
+        write through their views) of element ``j`` of the input ``name`` (``att_meas``,
+        ``rate``, ``v_ned``, ``pos_ne``, ``enc_pos``, ``enc_vel``, ``tension``)."""
+        start, n = _INPUTS[name]
+        if not 0 <= j < n:
+            raise IndexError(f"{name}[{j}]: it has {n} elements")
+        return start + j
+
     # ----------------------------------------------------------------- frame inputs
     # The frame inputs below are the per-frame path: _accept's test and bookkeeping
     # written out in each (a frame with a non-finite value is counted and ignored).

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .can.codegen import compile_frames_unpack, range_test
+from .can.codegen import FIELD_INT, compile_frames_payloads, compile_frames_unpack, range_test
 from .can.database import (
     AXIS_STATE_CLOSED_LOOP_CONTROL,
     AXIS_STATE_IDLE,
@@ -47,6 +47,7 @@ from .failsafe import (
     FailsafeInputs,
     FailsafeManager,
 )
+from .frame_kernel import SteadyRunLayout, steady_run
 from .gain_schedule import GainSchedule
 from .log_text import decimals_of, format_rows
 from .mavlink.contract import HOLD, MANUAL, MODE_NAMES, RECOVER, STANDBY, TRACK
@@ -266,6 +267,9 @@ class FlightController:
             mc.frame_id: mc for mc in self.codec.compiled.values() if ids[mc.frame_id] == 1
         }
         self._run_decoders: dict[tuple, object] = {}  # ids of a run -> on_frames' decoder
+        # runs first tried as a compiled steady run (_steady_run_lines; False: each frame's
+        # path in Python always, its reference)
+        self.steady_runs = True
         self._input_vel = [self.codec.compiled[f"Winch{n}_Set_Input_Vel"] for n in (1, 2, 3)]
         self._input_vel_frames = self.codec.group_frames(self._input_vel)
         self._ramp_key = self._ceiling_key = None  # _ramp_rates', _pitch_ceiling's caches
@@ -421,6 +425,38 @@ class FlightController:
             handlers[f"LoadCell{n}"] = (self._on_tension, f"t, {i}, {{v}}")
         return handlers
 
+    def _frame_stores(self) -> dict:
+        """The handlers of :meth:`_frame_handlers` that, for a frame whose values are all
+        finite, only store them and note the frame's time, written out as data for the
+        compiled steady run (:mod:`firmware.frame_kernel`): message name -> (per signal:
+        (index into the estimator's ``_inputs`` or -1, the factor of the handler's
+        argument, index into ``tensions`` or -1), the handler's other statements as
+        source over ``est``, ``est_last`` (``est.last``) and the frame's time ``t``).
+        Each is its handler's effect, bit for bit
+        (``tests/firmware/test_steady_run_matches_the_frame_path.py``)."""
+        ix, d2r = Estimator.input_index, math.pi / 180.0
+        stores = {
+            "IMU_Attitude": ([(ix("att_meas", j), d2r, -1) for j in range(3)],
+                             ["est_last['imu_att'] = t"]),
+            "IMU_Rates": ([(ix("rate", j), d2r, -1) for j in range(3)],
+                          ["est_last['imu_rate'] = t", "est._rate_frames += 1"]),
+            "GNSS_Position": ([(ix("pos_ne", j), 1.0, -1) for j in range(2)],
+                              ["est_last['gnss_pos'] = t"]),
+            "GNSS_Velocity": ([(ix("v_ned", j), 1.0, -1) for j in range(3)],
+                              ["est_last['gnss_vel'] = t"]),
+        }  # fmt: skip
+        for i in range(3):
+            n = i + 1
+            stores[f"Winch{n}_Get_Encoder_Estimates"] = (
+                [(ix("enc_pos", i), 1.0, -1), (ix("enc_vel", i), 1.0, -1)],
+                [f"est_last['enc{n}'] = t"],
+            )
+            stores[f"LoadCell{n}"] = (  # its Tension (the Status unused)
+                [(ix("tension", i), 1.0, i), (-1, 1.0, -1)],
+                [f"est.tension_t_us[{i}] = t"],
+            )
+        return stores
+
     def _dispatch_table(self) -> dict:
         """(frame id, extended) -> (the message's path, its length, its ``unpack``): one
         lookup a frame. The path is ``path(msg, values)`` (``values`` the ``unpack`` of
@@ -451,8 +487,11 @@ class FlightController:
         n = len(codecs)
         if run:
             scope["unpack_frames"] = compile_frames_unpack(codecs)[0]
-            lines = ["def run(frames):", "    decoded = unpack_frames(frames)",
-                     "    if decoded is None:", "        return False"]  # fmt: skip
+            lines = ["def run(frames):"]
+            if self.steady_runs:
+                lines += [f"    {line}" for line in self._steady_run_lines(codecs, scope)]
+            lines += ["    decoded = unpack_frames(frames)", "    if decoded is None:",
+                      "        return False"]  # fmt: skip
             if n:
                 lines += [f"    {', '.join(f'f{i}' for i in range(n))}, = frames",
                           f"    {', '.join(f'v{i}' for i in range(n))}, = decoded"]  # fmt: skip
@@ -468,6 +507,89 @@ class FlightController:
         names = "+".join(mc.name for mc in codecs)
         exec(compile(source, f"<firmware frames {names}>", "exec"), scope)  # noqa: S102
         return scope["run" if run else "path"]
+
+    def _steady_run_lines(self, codecs, scope: dict) -> list[str]:
+        """The compiled steady run of a run of frames of ``codecs`` (:mod:`firmware.frame_kernel`),
+        as the first statements of its generated path (:meth:`_compile_frame_code`): in
+        lockstep, with every checked sensor frame's bytes new, one kernel call decodes the
+        run, checks every value (finite, a sensor frame's in range) and stores the values
+        of :meth:`_frame_stores`' handlers; then each frame's short branch of its block
+        (:meth:`_frame_block`) in Python, its handler's stores left out, and the other
+        handlers called with the decoded values. A run the kernel does not call steady
+        changes nothing and goes on to the path below. None for a run it does not take
+        (a message twice, a frame after the sync, the rig's link cut, an integer beyond
+        53 bits)."""
+        names = [mc.name for mc in codecs]
+        if (
+            not codecs or len(set(names)) != len(names) or "Rig_Link_Cut" in names
+            or ("Plant_Sync" in names and names[-1] != "Plant_Sync")
+        ):  # fmt: skip
+            return []
+        stores = self._frame_stores()
+        layout = SteadyRunLayout(codecs, FREEZE_CHECKED, {k: v[0] for k, v in stores.items()})
+        if any(
+            kind == FIELD_INT and length > 53
+            for kind, length in zip(layout.kinds, layout.fields[:, 3].tolist(), strict=True)
+        ):  # fmt: skip
+            return []
+        scope.update(
+            payloads=compile_frames_payloads(codecs)[0], steady_run=steady_run,
+            frombuffer=np.frombuffer, uint8=np.uint8, est=self.est, est_last=self.est.last,
+            no_last=(None, None), lb_get=self._last_bytes.get, out=layout.out,
+            s_offsets=layout.offsets, s_fields=layout.fields, s_spec=layout.spec,
+            s_limits=layout.limits, s_factor=layout.factor, fs=self.fs,
+        )  # fmt: skip
+        n = len(codecs)
+        checked = [i for i, mc in enumerate(codecs) if mc.name in FREEZE_CHECKED]
+        # a checked frame takes its short branch with new bytes, or with its last bytes
+        # again while they have not stood still for FS_FRZ_TMO (_plausible's own test)
+        lines = [
+            "if not self.realtime:",
+            "    d = payloads(frames)",
+            "    if d is None:",
+            "        return False",
+            f"    {', '.join(f'd{i}' for i in range(n))}, = d",
+            "    t = self.now_us",
+            *(f"    l{i} = lb_get({codecs[i].name!r}, no_last)" for i in checked),
+            *(f"    n{i} = l{i}[0] != d{i}" for i in checked),
+            "    if (",
+            *(f"        (n{i} or not_frozen(l{i}, t)) and" for i in checked),
+            "        steady_run(",
+            "            frombuffer(b''.join(d), uint8), s_offsets, s_fields, s_spec, s_limits,",
+            "            s_factor, est._inputs, self.tensions, out,",
+            "        )",
+            "    ):",
+            "        o = out.tolist()",
+            f"        self.counters.frames += {n}",
+        ]
+        scope["not_frozen"] = self._not_frozen
+        body = []
+        for i, mc in enumerate(codecs):
+            name = mc.name
+            body.append(f"# {name}")
+            first = layout.index[i]
+            # the integers' codes as the Python path's ints (exact: at most 53 bits)
+            values = [
+                f"int(o[{k}])" if layout.kinds[k] == FIELD_INT else f"o[{k}]"
+                for k in range(first, first + len(mc.signals))
+            ]
+            if name == "Plant_Sync":
+                body.append(f"self.on_sync({values[0]}, {values[1]})")
+                continue
+            if name in FREEZE_CHECKED:
+                body += [f"if n{i}:", f"    last_bytes[{name!r}] = (bytes(d{i}), t)"]
+                if source := FRAME_SOURCE.get(name):
+                    body.append(f"why[{source!r}] = 'silent'")
+            body += self.fs.vehicle_frame_hook_source(name, "fs")
+            if name in stores:
+                body += stores[name][1]
+            elif (handler := self._handlers.get(name)) is not None:
+                scope[f"handler{i}"], scope["d2r"] = handler[0], math.pi / 180.0
+                body.append(f"v{i} = ({', '.join(values)},)")
+                body.append(f"handler{i}({handler[1].format(v=f'v{i}')})")
+        lines += [f"        {line}" for line in body]
+        lines.append("        return True")
+        return lines
 
     def _frame_block(self, i: int, mc, scope: dict) -> list[str]:
         """The statements that handle frame ``f{i}`` of message ``mc``, its values the
@@ -617,6 +739,13 @@ class FlightController:
         if source:
             self.sensor_why[source] = "silent"
         return True
+
+    def _not_frozen(self, last: tuple, t_us: int) -> bool:
+        """A sensor frame's bytes the same as its last (``last``: those bytes and their
+        time) have not yet stood still for FS_FRZ_TMO at ``t_us`` (:meth:`_plausible`'s
+        freeze test, negated)."""
+        frz = self.p["FS_FRZ_TMO"]
+        return not (frz > 0 and (t_us - last[1]) * 1e-6 >= frz)
 
     def on_sync(self, t_us: int, counter: int) -> None:
         if counter == self.last_counter:

@@ -375,12 +375,16 @@ class FieldLayout:
         Per slot.
     names : tuple of str
         Per signal, "Message.Signal" (the NaN refused is named).
+    signed : (n,) bool
+        Per signal: an integer code in two's complement (what a decoder needs besides
+        ``fields``; a packer masks the code whatever its sign).
     """
 
     fields: object = field(repr=False)
     limits: object = field(repr=False)
     frames: tuple
     names: tuple
+    signed: object = field(repr=False, default=None)
 
 
 def field_layout(codecs, picks) -> FieldLayout:
@@ -388,7 +392,7 @@ def field_layout(codecs, picks) -> FieldLayout:
     ``i``'s signal ``j`` taken from value ``picks[i][j]`` (as :func:`compile_group`)."""
     import numpy as np  # only the compiled packers' callers need it
 
-    fields, limits, names = [], [], []
+    fields, limits, names, signed = [], [], [], []
     for slot, (mc, pick) in enumerate(zip(codecs, picks, strict=True)):
         if len(pick) != len(mc.signals):
             raise CodegenError(f"{mc.name}: {len(pick)} values for {len(mc.signals)} signals")
@@ -406,11 +410,13 @@ def field_layout(codecs, picks) -> FieldLayout:
             fields.append((int(k), slot, sig.start, sig.length, kind))
             limits.append((mc.minimum[j], mc.maximum[j], float(conv.offset), float(conv.scale)))
             names.append(f"{mc.name}.{sig.name}")
+            signed.append(bool(sig.is_signed) and not conv.is_float)
     return FieldLayout(
         fields=np.array(fields, dtype=np.int64).reshape(-1, 5),
         limits=np.array(limits, dtype=np.float64).reshape(-1, 4),
         frames=tuple((mc.frame_id, mc.is_extended, mc.length) for mc in codecs),
         names=tuple(names),
+        signed=np.array(signed, dtype=np.bool_),
     )
 
 
@@ -439,11 +445,49 @@ def compile_frames_unpack(codecs) -> tuple[object, str]:
     ``FlightController.on_frames``). Returns (the function, its source).
     """
     n = len(codecs)
-    lines = ["def unpack_frames(frames):", f"    if len(frames) != {n}:", "        return None"]
+    lines = ["def unpack_frames(frames):", *_run_check_lines(codecs)]
     scope: dict = {}
+    body, outs = [], []
+    for i, mc in enumerate(codecs):
+        fmt = _struct_format(mc.message)
+        scope[f"_S{i}"] = struct.Struct(fmt) if fmt else None
+        decode, values = _unpack_lines(mc.message, f"d{i}", f"_S{i}", str(i))
+        body += decode
+        outs.append(values)
+    lines += [f"    {line}" for line in body]
+    lines.append(f"    return ({', '.join(outs)}{',' if n == 1 else ''})")
+    source = "\n".join(lines) + "\n"
+    names = "+".join(mc.name for mc in codecs)
+    exec(compile(source, f"<dbc frames {names}>", "exec"), scope)  # noqa: S102
+    return scope["unpack_frames"], source
+
+
+def compile_frames_payloads(codecs) -> tuple[object, str]:
+    """:func:`compile_frames_unpack`'s check without its decoding: ``payloads(frames) ->
+    tuple | None``, the payloads (``data``) of a run of frames of the messages ``codecs``
+    in that order, None if the run is not exactly such frames (the same check). For a
+    decoder of the payloads elsewhere (the firmware's compiled steady run,
+    ``firmware/frame_kernel.py``, over :func:`field_layout`). Returns (the function, its
+    source)."""
+    n = len(codecs)
+    lines = ["def payloads(frames):", *_run_check_lines(codecs)]
+    lines.append(f"    return ({', '.join(f'd{i}' for i in range(n))}{',' if n == 1 else ''})")
+    source = "\n".join(lines) + "\n"
+    names = "+".join(mc.name for mc in codecs)
+    scope: dict = {}
+    exec(compile(source, f"<dbc payloads {names}>", "exec"), scope)  # noqa: S102
+    return scope["payloads"], source
+
+
+def _run_check_lines(codecs) -> list[str]:
+    """The statements that check a run ``frames`` is exactly frames of the messages
+    ``codecs`` (count, id, extension, DLC, payload length; no error, remote or FD frame),
+    returning None if not, with each payload in ``d{i}`` after them."""
+    n = len(codecs)
+    lines = [f"    if len(frames) != {n}:", "        return None"]
     if n:
         lines.append(f"    {', '.join(f'f{i}' for i in range(n))}, = frames")
-    checks, body, outs = [], [], []
+    checks = []
     for i, mc in enumerate(codecs):
         lines.append(f"    d{i} = f{i}.data")
         ext = f"not f{i}.is_extended_id" if mc.is_extended else f"f{i}.is_extended_id"
@@ -452,23 +496,13 @@ def compile_frames_unpack(codecs) -> tuple[object, str]:
             f" or len(d{i}) != {mc.length} or f{i}.is_error_frame or f{i}.is_remote_frame"
             f" or f{i}.is_fd"
         )
-        fmt = _struct_format(mc.message)
-        scope[f"_S{i}"] = struct.Struct(fmt) if fmt else None
-        decode, values = _unpack_lines(mc.message, f"d{i}", f"_S{i}", str(i))
-        body += decode
-        outs.append(values)
     if checks:
         lines.append("    if (")
         lines += [
             f"        {c}" + (" or" if k < len(checks) - 1 else "") for k, c in enumerate(checks)
         ]
         lines += ["    ):", "        return None"]
-    lines += [f"    {line}" for line in body]
-    lines.append(f"    return ({', '.join(outs)}{',' if n == 1 else ''})")
-    source = "\n".join(lines) + "\n"
-    names = "+".join(mc.name for mc in codecs)
-    exec(compile(source, f"<dbc frames {names}>", "exec"), scope)  # noqa: S102
-    return scope["unpack_frames"], source
+    return lines
 
 
 def compile_database(db: Database) -> CompiledDatabase:
