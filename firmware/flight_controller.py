@@ -587,7 +587,15 @@ class FlightController:
                 scope[f"handler{i}"], scope["d2r"] = handler[0], math.pi / 180.0
                 body.append(f"v{i} = ({', '.join(values)},)")
                 body.append(f"handler{i}({handler[1].format(v=f'v{i}')})")
-        lines += [f"        {line}" for line in body]
+        # the frames' time and the window's dict are the same all through the run: the
+        # hooks' assignments of them made once
+        once, seen = {"fs.last_vehicle_us = t", "window = fs.window_ids"}, set()
+        for line in body:
+            if line in once:
+                if line in seen:
+                    continue
+                seen.add(line)
+            lines.append(f"        {line}")
         lines.append("        return True")
         return lines
 
