@@ -113,15 +113,17 @@ class Scheduler:
                 st.missed_deadlines += 1
             if self.record_jitter:
                 st.jitter_us.append(late)
-        # the loop's constants in locals (a tick runs every period; the same arithmetic)
+        # the loop's constants in locals, each task's due time in one (a tick runs every
+        # period; the same arithmetic)
         clock, cpu, period = self.exec_clock, self.cpu_clock, self.period_us
         half_period = 0.5 * period
         horizon = now_us + half_period
         loop_start = clock()
         for task in self.tasks:
-            if task.next_due_us is None:
-                task.next_due_us = now_us
-            if horizon < task.next_due_us:
+            due = task.next_due_us
+            if due is None:
+                task.next_due_us = due = now_us
+            elif horizon < due:
                 continue
             c0 = cpu() if cpu is not None else 0
             t0 = clock()
@@ -129,7 +131,7 @@ class Scheduler:
             # before it in this tick delays it too (a task starved by a long one ahead of it
             # starts late); in lockstep simulated time stands still within a tick.
             start_us = now_us if due_us is None else now_us + (t0 - loop_start) / 1000.0
-            if start_us - task.next_due_us >= period:
+            if start_us - due >= period:
                 task.slips += 1
             task.fn(now_us)
             dt_us = (clock() - t0) / 1000.0
@@ -145,13 +147,15 @@ class Scheduler:
                 task.overruns += 1
             # Next due time on the task's own grid, skipping missed slots (counted as slips).
             interval = 1e6 / task.rate_hz
-            task.next_due_us += interval
-            while task.next_due_us + half_period <= now_us:
-                task.next_due_us += interval
+            due += interval
+            while due + half_period <= now_us:
+                due += interval
+            task.next_due_us = due
         loop_us = (clock() - loop_start) / 1000.0
         st.busy_us += loop_us
-        st.max_loop_us = max(st.max_loop_us, loop_us)
-        if loop_us > self.period_us:
+        if loop_us > st.max_loop_us:
+            st.max_loop_us = loop_us
+        if loop_us > period:
             st.loop_overruns += 1
 
     @property
