@@ -71,6 +71,7 @@ from .jit import jit
 
 SOURCES = ("imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel", "enc1", "enc2", "enc3")
 _ENC_SOURCES = SOURCES[5:]
+_STEADY_SOURCES = SOURCES[:5]  # the inputs a steady period needs fresh (update)
 #: Consecutive control periods with more than one gyro frame each after which the attitude
 #: reference is started again from the AHRS (module docstring). Jitter alone cannot bring
 #: two frames a period for three periods running: on average one frame comes per period.
@@ -406,9 +407,17 @@ class Estimator:
         :meth:`update_python`, which is also the steady period's reference (the same
         operations in the same order: the bits are the same)."""
         consts = self._tick_constants(dt)
-        ages = self._ages(t_us, "imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel")
-        if self.compiled and max(ages) <= consts[0] and self._steady():
+        last, stale = self.last, consts[0]
+        a, r, h, p, v = map(last.__getitem__, _STEADY_SOURCES)
+        # max(ages) <= stale (an input never received: inf), written out
+        if (
+            self.compiled and a is not None and r is not None and h is not None
+            and p is not None and v is not None and (t_us - a) * 1e-6 <= stale
+            and (t_us - r) * 1e-6 <= stale and (t_us - h) * 1e-6 <= stale
+            and (t_us - p) * 1e-6 <= stale and (t_us - v) * 1e-6 <= stale and self._steady()
+        ):  # fmt: skip
             return self._update_steady(t_us, dt, consts)
+        ages = self._ages(t_us, *_STEADY_SOURCES)
         return self.update_python(t_us, dt, consts, ages)
 
     def _steady(self) -> bool:
