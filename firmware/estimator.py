@@ -403,22 +403,59 @@ class Estimator:
         """Advance the estimate to ``t_us`` (one control period ``dt`` s); returns x (18,).
 
         A steady period (every input fresh, no fallback, the filters and references
-        running, no gyro burst) is :func:`steady_period`, one compiled call; any other is
+        running, no gyro burst) is :func:`steady_period`, one compiled call
+        (:meth:`steady_args`, then :meth:`steady_done`); any other is
         :meth:`update_python`, which is also the steady period's reference (the same
         operations in the same order: the bits are the same)."""
+        args = self.steady_args(t_us, dt) if self.compiled else None
+        if args is not None:
+            return self.steady_done(steady_period(*args))
+        consts = self._tick_constants(dt)
+        ages = self._ages(t_us, *_STEADY_SOURCES)
+        return self.update_python(t_us, dt, consts, ages)
+
+    def steady_args(self, t_us: int, dt: float) -> tuple | None:
+        """:func:`steady_period`'s arguments for the period to ``t_us``, or None when it is
+        not a steady period (:meth:`update`); nothing is changed either way (the period
+        is :meth:`steady_done` of the call's results, which another compiled call may
+        make: the flight controller's steady control period)."""
         consts = self._tick_constants(dt)
         last, stale = self.last, consts[0]
         a, r, h, p, v = map(last.__getitem__, _STEADY_SOURCES)
         # max(ages) <= stale (an input never received: inf), written out
-        if (
-            self.compiled and a is not None and r is not None and h is not None
-            and p is not None and v is not None and (t_us - a) * 1e-6 <= stale
-            and (t_us - r) * 1e-6 <= stale and (t_us - h) * 1e-6 <= stale
-            and (t_us - p) * 1e-6 <= stale and (t_us - v) * 1e-6 <= stale and self._steady()
+        if not (
+            a is not None and r is not None and h is not None and p is not None
+            and v is not None and (t_us - a) * 1e-6 <= stale and (t_us - r) * 1e-6 <= stale
+            and (t_us - h) * 1e-6 <= stale and (t_us - p) * 1e-6 <= stale
+            and (t_us - v) * 1e-6 <= stale and self._steady()
         ):  # fmt: skip
-            return self._update_steady(t_us, dt, consts)
-        ages = self._ages(t_us, *_STEADY_SOURCES)
-        return self.update_python(t_us, dt, consts, ages)
+            return None
+        tc = consts[9]
+        geometry = self._geometry
+        correct = geometry is not None and tc > 0.0
+        if correct:
+            gain, winch, fresh = self._line_inputs(t_us, dt, tc, stale)
+            attach, ea = geometry[0], geometry[2]
+        else:
+            gain, winch, fresh = 0.0, self._no_winch, self._no_lines
+            attach, ea = self._no_winch, 0.0
+        return (
+            self._steady_consts, self._inputs, self._filtered, self.att_reference.value,
+            self.pos_filter.value, self.x, attach, winch, fresh,
+            float(self.alt_reference.value), float(self.alt_meas),
+            float(self.alt_filter.value), not self.filtered_once, correct, gain, ea,
+        )  # fmt: skip
+
+    def steady_done(self, results: tuple) -> np.ndarray:
+        """The steady period of :meth:`steady_args` made (``results``: what
+        :func:`steady_period` returned): the references' and the altitude's new values
+        kept, the gyro frames counted; returns a copy of x (18,)."""
+        self._burst = self._burst + 1 if self._rate_frames > 1 else 0
+        self._rate_frames = 0
+        att_ref, alt_ref = self.att_reference, self.alt_reference
+        att_ref.innov, alt_ref.value, alt_ref.innov, self.alt_filter.value = results
+        self.filtered_once = True
+        return self.x.copy()
 
     def _steady(self) -> bool:
         """No fallback, the filters and references started and not lost, an altimeter
@@ -432,30 +469,6 @@ class Estimator:
             or alt_ref.value is None or alt_ref.lost
             or (self._rate_frames > 1 and self._burst + 1 >= BURST_PERIODS)
         )  # fmt: skip
-
-    def _update_steady(self, t_us: int, dt: float, consts) -> np.ndarray:
-        """:meth:`update` of a steady period: :func:`steady_period`."""
-        stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, tc = consts
-        self._burst = self._burst + 1 if self._rate_frames > 1 else 0
-        self._rate_frames = 0
-        geometry = self._geometry
-        correct = geometry is not None and tc > 0.0
-        if correct:
-            gain, winch, fresh = self._line_inputs(t_us, dt, tc, stale)
-            attach, ea = geometry[0], geometry[2]
-        else:
-            gain, winch, fresh = 0.0, self._no_winch, self._no_lines
-            attach, ea = self._no_winch, 0.0
-        att_ref, alt_ref = self.att_reference, self.alt_reference
-        att_innov, alt_ref.value, alt_ref.innov, self.alt_filter.value = steady_period(
-            self._steady_consts, self._inputs, self._filtered, att_ref.value,
-            self.pos_filter.value, self.x, attach, winch, fresh, float(alt_ref.value),
-            float(self.alt_meas), float(self.alt_filter.value), not self.filtered_once,
-            correct, gain, ea,
-        )  # fmt: skip
-        att_ref.innov = att_innov
-        self.filtered_once = True
-        return self.x.copy()
 
     def update_python(self, t_us: int, dt: float, consts=None, ages=None) -> np.ndarray:
         """:meth:`update` in Python, every period's case (the steady period's reference)."""
