@@ -38,6 +38,7 @@ from .can.database import (
     turn_rate_to_motor_rps,
     turntable_message,
 )
+from .control_period import control_period
 from .controller import MultivariablePI, lowpass_coefficient, wind_feedforward_gain
 from .estimator import Estimator
 from .failsafe import (
@@ -270,6 +271,9 @@ class FlightController:
         # runs first tried as a compiled steady run (_steady_run_lines; False: each frame's
         # path in Python always, its reference)
         self.steady_runs = True
+        # the control task's steady period as one compiled call (_steady_control; False:
+        # the task in Python always, its reference)
+        self.compiled_control = True
         self._input_vel = [self.codec.compiled[f"Winch{n}_Set_Input_Vel"] for n in (1, 2, 3)]
         self._input_vel_frames = self.codec.group_frames(self._input_vel)
         self._ramp_key = self._ceiling_key = None  # _ramp_rates', _pitch_ceiling's caches
@@ -773,6 +777,10 @@ class FlightController:
     def _control_task(self, now_us: int) -> None:
         if self.loop_delay_s:
             time.sleep(self.loop_delay_s)
+        if self.compiled_control and self._steady_control(now_us):
+            if self.realtime:
+                self._send_commands()
+            return
         self.x_est = self.est.update(now_us, self.dt)
         self.fs.track_drives(self._drive_track_inputs(now_us), self.dt)
         if self.autostart and not self.armed and self.est.ready():
@@ -810,6 +818,57 @@ class FlightController:
             self.commands = self.commands + np.clip(-self.commands, -lim, lim)
         if self.realtime:
             self._send_commands()
+
+    def _steady_control(self, now_us: int) -> bool:
+        """The control task of a steady period (:mod:`firmware.control_period`): armed,
+        holding or tracking, no failsafe holding or relieving the winches, no restart to
+        report, the estimator's period steady (:meth:`Estimator.steady_args`), the base at
+        encoder zero, neither feed-forward, the governor, the wind-scheduled speed limit
+        nor the altitude acceleration limit in use. Then the task's steps (the drive
+        tracking, the estimate, the ramp under the pitch ceiling and the leash, the law)
+        with the arithmetic in one compiled call, the same operations in the same order
+        (the drive tracking, which reads nothing the estimator writes, before it); False,
+        with nothing done, for any other period (the task in Python then)."""
+        p, fs, ctl, est = self.p, self.fs, self.ctl, self.est
+        mode = self.mode
+        if not (
+            self.armed and (mode == HOLD or mode == TRACK) and self.setpoint is not None
+            and self.target is not None and not (self.resumed and not self.resume_reported)
+            and not (fs.enabled and (fs.lock or fs.relieve)) and est.base_turn == 0.0
+            and p["WNCH_SPD_LW"] < 0.0 and not p["CTL_WIND_FF"] > 0 and not p["TG_ENABLE"]
+            and ctl.n_y == 3 and not (ctl._feedforward or ctl._ref_feedforward)
+        ):  # fmt: skip
+            return False
+        rates = self._ramp_rates()
+        if self._alt_accel > 0.0:
+            return False
+        args = est.steady_args(now_us, self.dt) if est.compiled else None
+        if args is None:
+            return False
+        dt = self.dt
+        fs.track_drives(self._drive_track_inputs(now_us), dt)
+        target = self._pitch_limited(fs.target(self.target))
+        sp, sp_rate = self.setpoint, self.setpoint_rate
+        commands = np.empty(3)
+        *res, m0, m1, m2, self._alt_speed, held, notice, lag, alpha = control_period(
+            *args, sp[0], sp[1], sp[2], target[0], target[1], target[2], rates[0], rates[1],
+            rates[2], dt, p["CTL_ALT_LEASH"], self.alt_leash_held, ctl.Kd, ctl.Kp, ctl.Ki,
+            ctl.Ki_pinv, ctl.C, ctl.x0, ctl.u0, ctl._limits_array(), ctl.integral, ctl.u_prev,
+            ctl.Kw, ctl.integrating_outputs, ctl.error, ctl.unconstrained, ctl.limited, commands,
+        )  # fmt: skip
+        self.x_est = est.steady_done(res)
+        self.alt_leash_held = held
+        if notice:  # _alt_leashed's, as it says it
+            leash = p["CTL_ALT_LEASH"]
+            self.event(f"altitude ramp waits: the vehicle {abs(lag):.1f} m behind its "
+                       f"set-point (CTL_ALT_LEASH {leash:g} m)", "notice")  # fmt: skip
+        sp_rate[0], sp_rate[1], sp_rate[2] = m0 / dt, m1 / dt, m2 / dt
+        sp[0] += m0
+        sp[1] += m1
+        sp[2] += m2
+        ctl.integrating = float(alpha)
+        self.commands = commands
+        return True
 
     def _governed(self, u):
         """The controller's commands through the minimum-tension governor (TG_ENABLE 1;
