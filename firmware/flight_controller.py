@@ -1015,13 +1015,16 @@ class FlightController:
         return target
 
     def _send_commands(self):
-        live = self.armed and self.mode != STANDBY
         idle, mpr = self.fs.idle_winches, self.metres_per_rev
         # Python floats of the float64 commands: the same quotients as numpy's scalars
-        sent = [v if live and i not in idle else 0.0 for i, v in enumerate(self.commands.tolist())]
+        v0, v1, v2 = self.commands.tolist()
+        if not (self.armed and self.mode != STANDBY):
+            v0 = v1 = v2 = 0.0
+        elif idle:  # a winch a failsafe idles is sent 0
+            v0, v1, v2 = (0.0 if 0 in idle else v0, 0.0 if 1 in idle else v1,
+                          0.0 if 2 in idle else v2)  # fmt: skip
+        sent = self._sent = (v0, v1, v2)  # as the drive-tracking inputs take them
         self.line_speed_sent[:] = sent
-        self._sent = tuple(sent)  # the same floats, as the drive-tracking inputs take them
-        v0, v1, v2 = sent
         # the three Set_Input_Vel frames (Input_Vel, Input_Torque_FF) in one generated call
         frames = self._input_vel_frames([v0 / mpr, 0.0, v1 / mpr, 0.0, v2 / mpr, 0.0])
         send_all = getattr(self.bus, "send_all", None)  # a bus that sends several at once

@@ -448,6 +448,21 @@ class PlantNode:
                 run = self._vel_run(ids)
             decoded = run[0](frames) if run else None
             if decoded is not None:
+                stale, p = self.stale, self.plant
+                d0, d1, d2 = p.drives
+                if not (stale[1] or stale[2] or stale[3] or d0.silent or d1.silent or d2.silent):
+                    # _input_vel_value of each, none stale and no drive silent, at once
+                    (n0, i0), (n1, i1), (n2, i2) = run[1]
+                    v0, v1, v2 = decoded
+                    received, at = self.received, p.k + p.cmd_latency
+                    received[n0] += 1
+                    received[n1] += 1
+                    received[n2] += 1
+                    p.pending.extend(
+                        ((at, n0, float(v0[i0])), (at, n1, float(v1[i1])), (at, n2, float(v2[i2])))
+                    )
+                    self.answered_nodes.update((n0, n1, n2))
+                    return
                 for msg, (n, i_vel), values in zip(frames, run[1], decoded, strict=True):
                     self._input_vel_value(msg, n, values[i_vel])
                 return
