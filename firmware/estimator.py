@@ -89,7 +89,7 @@ _FILTERED = {"att": (_F_ATT, 3), "v_body_f": (_F_VEL, 3), "rate_f": (_F_RATE, 3)
              "len_correction": (_F_CORR, 3), "len_correction_ref": (_F_CORR_REF, 3),
              "_length_pos": (_F_POS, 3)}  # fmt: skip
 _INPUTS_SIZE, _FILTERED_SIZE = _IN_TENSION + 4, _F_POS + 4
-_CONSTS_SIZE = 11  # steady_period's consts: dt ... taut, then len0 (3)
+CONSTS_SIZE = _CONSTS_SIZE = 11  # steady_period's consts: dt ... taut, then len0 (3)
 
 
 def _finite(*values) -> bool:

@@ -40,7 +40,7 @@ from .can.database import (
 )
 from .control_period import control_period
 from .controller import MultivariablePI, lowpass_coefficient, wind_feedforward_gain
-from .estimator import Estimator
+from .estimator import CONSTS_SIZE, Estimator
 from .failsafe import (
     FREEZE_CHECKED,
     DriveTrackInputs,
@@ -279,6 +279,7 @@ class FlightController:
         self._ramp_key = self._ceiling_key = None  # _ramp_rates', _pitch_ceiling's caches
         self._shaping_scheduled = False  # CTL_*_HW set: _ramp_rates follows the wind
         self._tt_input_vel = self.codec.compiled[turntable_message("Set_Input_Vel")]
+        self._load_kernels()
         self.scheduler = Scheduler(
             tasks, self.rate, exec_clock=exec_clock, record_jitter=realtime,
             cpu_clock=time.thread_time_ns if realtime else None,
@@ -819,6 +820,29 @@ class FlightController:
         if self.realtime:
             self._send_commands()
 
+    def _load_kernels(self) -> None:
+        """The compiled steady run and steady control period loaded (or compiled) now, not
+        in the first periods that take them (as the estimator's and the law's kernels are):
+        each called once on scratch arrays of the types the flight passes, nothing of the
+        firmware's own touched."""
+        mc = self.codec.compiled["IMU_Attitude"]
+        layout = SteadyRunLayout([mc], FREEZE_CHECKED, {})
+        steady_run(np.frombuffer(bytes(mc.length), dtype=np.uint8), layout.offsets,
+                   layout.fields, layout.spec, layout.limits, layout.factor,
+                   np.zeros(len(self.est._inputs)), np.zeros(3), layout.out)  # fmt: skip
+        est, c = self.est, self.ctl
+        z3, z33 = np.zeros(3), np.zeros((3, 3))
+        law = [a.copy() for a in (c.Kd, c.Kp, c.Ki, c.Ki_pinv, c.C, c.x0, c.u0)]
+        law += [c._limits_array().copy(), c.integral.copy(), c.u_prev.copy(), c.Kw.copy(),
+                c.integrating_outputs.copy(), c.error.copy(), c.unconstrained.copy(),
+                c.limited.copy()]  # fmt: skip
+        control_period(
+            np.ones(CONSTS_SIZE), np.zeros(len(est._inputs)), np.zeros(len(est._filtered)),
+            z3.copy(), np.zeros(2), np.zeros(18), z33, z33.copy(), np.ones(3, dtype=bool), 0.0,
+            0.0, 0.0, True, True, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.1, 0.1, 0.1, self.dt,
+            5.0, False, *law, np.zeros(3),
+        )  # fmt: skip
+
     def _steady_control(self, now_us: int) -> bool:
         """The control task of a steady period (:mod:`firmware.control_period`): armed,
         holding or tracking, no failsafe holding or relieving the winches, no restart to
@@ -851,10 +875,11 @@ class FlightController:
         sp, sp_rate = self.setpoint, self.setpoint_rate
         commands = np.empty(3)
         *res, m0, m1, m2, self._alt_speed, held, notice, lag, alpha = control_period(
-            *args, sp[0], sp[1], sp[2], target[0], target[1], target[2], rates[0], rates[1],
-            rates[2], dt, p["CTL_ALT_LEASH"], self.alt_leash_held, ctl.Kd, ctl.Kp, ctl.Ki,
-            ctl.Ki_pinv, ctl.C, ctl.x0, ctl.u0, ctl._limits_array(), ctl.integral, ctl.u_prev,
-            ctl.Kw, ctl.integrating_outputs, ctl.error, ctl.unconstrained, ctl.limited, commands,
+            *args, sp[0], sp[1], sp[2], float(target[0]), float(target[1]), float(target[2]),
+            rates[0], rates[1], rates[2], dt, p["CTL_ALT_LEASH"], self.alt_leash_held, ctl.Kd,
+            ctl.Kp, ctl.Ki, ctl.Ki_pinv, ctl.C, ctl.x0, ctl.u0, ctl._limits_array(),
+            ctl.integral, ctl.u_prev, ctl.Kw, ctl.integrating_outputs, ctl.error,
+            ctl.unconstrained, ctl.limited, commands,
         )  # fmt: skip
         self.x_est = est.steady_done(res)
         self.alt_leash_held = held

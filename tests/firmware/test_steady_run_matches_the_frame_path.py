@@ -205,6 +205,8 @@ def test_steady_run_leaves_the_firmware_as_the_python_path(values, tmp_path, mon
     # most runs compiled and steady; the spoilt ones refused by the kernel, or before it
     assert calls[True] > 0.6 * len(runs) and calls[False] > 0.05 * len(runs)
     assert calls[True] + calls[False] < len(runs)  # the frozen stretch: refused before it
+    # the flight's calls have the types of the call that loaded the kernel at the start
+    assert len(kernel.signatures) == 1
     assert fast.counters.frozen_frames > 0 and fast.counters.out_of_range > 0
     assert fast.est.rejected > 0 and fast.armed
     for bus in buses:
