@@ -56,6 +56,7 @@ from .parameters import ParamStore
 from .schedule_follower import SCHEDULE_PERIOD, ScheduleFollower
 from .scheduler import Scheduler, Task
 from .setpoint_shaping import shaped_step, shaping_at
+from .stall_guard import stall_guard
 from .state_layout import LINE_LENGTHS, LU0, OUTPUT_C, PHI, THETA, ZD
 from .tension_governor import TensionGovernor, hand_back
 from .turntable import TurntablePointer
@@ -808,9 +809,10 @@ class FlightController:
             if self.ctl._ref_feedforward:  # a ramp is the feed-forward's (controller)
                 for i, rate in enumerate(self.setpoint_rate):
                     self.ctl.hold_integral(i, rate != 0.0)
-            self.commands = self._governed(
-                self.ctl.step(x_ctl, self.setpoint, self._wind_dev(), self.setpoint_rate)
-            ).astype(np.float64)  # fmt: skip
+            u = self.ctl.step(x_ctl, self.setpoint, self._wind_dev(), self.setpoint_rate)
+            if self.p["SG_PITCH"] >= 0.0:
+                u = self._stall_guarded(u)
+            self.commands = self._governed(u).astype(np.float64)
         elif self.mode == MANUAL and self.armed:
             lim = self.p["WNCH_ACC_MAX"] * self.dt
             self.commands = self.commands + np.clip(self.manual_rate - self.commands, -lim, lim)
@@ -847,12 +849,13 @@ class FlightController:
         """The control task of a steady period (:mod:`firmware.control_period`): armed,
         holding or tracking, no failsafe holding or relieving the winches, no restart to
         report, the estimator's period steady (:meth:`Estimator.steady_args`), the base at
-        encoder zero, neither feed-forward, the governor, the wind-scheduled speed limit
-        nor the altitude acceleration limit in use. Then the task's steps (the drive
-        tracking, the estimate, the ramp under the pitch ceiling and the leash, the law)
-        with the arithmetic in one compiled call, the same operations in the same order
-        (the drive tracking, which reads nothing the estimator writes, before it); False,
-        with nothing done, for any other period (the task in Python then)."""
+        encoder zero, neither feed-forward, the governor, the stall guard, the
+        wind-scheduled speed limit nor the altitude acceleration limit in use. Then the
+        task's steps (the drive tracking, the estimate, the ramp under the pitch ceiling
+        and the leash, the law) with the arithmetic in one compiled call, the same
+        operations in the same order (the drive tracking, which reads nothing the
+        estimator writes, before it); False, with nothing done, for any other period (the
+        task in Python then)."""
         p, fs, ctl, est = self.p, self.fs, self.ctl, self.est
         mode = self.mode
         if not (
@@ -860,7 +863,8 @@ class FlightController:
             and self.target is not None and not (self.resumed and not self.resume_reported)
             and not (fs.enabled and (fs.lock or fs.relieve)) and est.base_turn == 0.0
             and p["WNCH_SPD_LW"] < 0.0 and not p["CTL_WIND_FF"] > 0 and not p["TG_ENABLE"]
-            and ctl.n_y == 3 and not (ctl._feedforward or ctl._ref_feedforward)
+            and p["SG_PITCH"] < 0.0 and ctl.n_y == 3
+            and not (ctl._feedforward or ctl._ref_feedforward)
         ):  # fmt: skip
             return False
         rates = self._ramp_rates()
@@ -894,6 +898,15 @@ class FlightController:
         ctl.integrating = float(alpha)
         self.commands = commands
         return True
+
+    def _stall_guarded(self, u):
+        """The law's commands through the stall guard (``firmware/stall_guard.py``), its
+        integral told what is sent where the guard acts."""
+        p = self.p
+        sent = stall_guard(u, self.x_est[THETA], p["SG_PITCH"], p["SG_GAIN"], self.ctl.speed_limit)
+        if sent is not u:
+            hand_back(self.ctl, u, sent)
+        return sent
 
     def _governed(self, u):
         """The controller's commands through the minimum-tension governor (TG_ENABLE 1;

@@ -9,8 +9,8 @@ Two controllers take the same recorded runs of a flight (``tests/data/short.toml
 short altitude leash (it holds and lets go in the climb) and a pitch ceiling under the
 step's pitch; the flight leaves the steady period and comes back: the attitude frames
 lost for a while (a stale input, then the failsafe), the altitude acceleration limit set
-and cleared in flight, the wind-scheduled speed limit likewise. After every run the two
-are the same, and most periods did take the compiled call.
+and cleared in flight, the wind-scheduled speed limit and the stall guard likewise.
+After every run the two are the same, and most periods did take the compiled call.
 """
 
 import struct
@@ -108,6 +108,10 @@ def test_steady_control_is_the_control_task(values, tmp_path, monkeypatch):
                 fc.p.set("WNCH_SPD_LW", 0.5)
             if k == 380:
                 fc.p.set("WNCH_SPD_LW", -1.0)
+            if k == 390:  # the stall guard on, under the pitch flown: it acts
+                fc.p.set("SG_PITCH", 2.0)
+            if k == 410:
+                fc.p.set("SG_PITCH", -1.0)
             fc.on_frames(run)
         a, b = _state(fast), _state(ref)
         assert a == b, (k, [key for key in a if a[key] != b[key]])
