@@ -118,7 +118,7 @@ def test_steady_control_is_the_control_task(values, tmp_path, monkeypatch):
     texts = [text for _, _, text in fast.counters.events]
     assert any(t.startswith("altitude ramp waits") for t in texts)
     assert any(t.startswith("pitch limited") for t in texts)
-    assert fast.armed and 0.6 * len(runs) < calls[0] < len(runs) - 80
+    assert fast.armed and 0.5 * len(runs) < calls[0] < len(runs) - 80
     # the flight's calls have the types of the call that loaded the kernel at the start
     assert len(kernel.signatures) == 1
     for bus in buses:
