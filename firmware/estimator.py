@@ -71,6 +71,7 @@ from .jit import jit
 
 SOURCES = ("imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel", "enc1", "enc2", "enc3")
 _ENC_SOURCES = SOURCES[5:]
+_STEADY_SOURCES = SOURCES[:5]  # the inputs a steady period needs fresh (update)
 #: Consecutive control periods with more than one gyro frame each after which the attitude
 #: reference is started again from the AHRS (module docstring). Jitter alone cannot bring
 #: two frames a period for three periods running: on average one frame comes per period.
@@ -88,7 +89,7 @@ _FILTERED = {"att": (_F_ATT, 3), "v_body_f": (_F_VEL, 3), "rate_f": (_F_RATE, 3)
              "len_correction": (_F_CORR, 3), "len_correction_ref": (_F_CORR_REF, 3),
              "_length_pos": (_F_POS, 3)}  # fmt: skip
 _INPUTS_SIZE, _FILTERED_SIZE = _IN_TENSION + 4, _F_POS + 4
-_CONSTS_SIZE = 11  # steady_period's consts: dt ... taut, then len0 (3)
+CONSTS_SIZE = _CONSTS_SIZE = 11  # steady_period's consts: dt ... taut, then len0 (3)
 
 
 def _finite(*values) -> bool:
@@ -152,6 +153,16 @@ class Estimator:
         steady_period(np.ones(_CONSTS_SIZE), np.zeros(_INPUTS_SIZE), np.zeros(_FILTERED_SIZE),
                       z3.copy(), np.zeros(2), np.zeros(18), z33, z33, np.ones(3, dtype=bool),
                       0.0, 0.0, 0.0, True, True, 1.0, 1.0)  # fmt: skip
+
+    @staticmethod
+    def input_index(name: str, j: int = 0) -> int:
+        """Index in the measurements' one array (``_inputs``, which the frame inputs below
+        write through their views) of element ``j`` of the input ``name`` (``att_meas``,
+        ``rate``, ``v_ned``, ``pos_ne``, ``enc_pos``, ``enc_vel``, ``tension``)."""
+        start, n = _INPUTS[name]
+        if not 0 <= j < n:
+            raise IndexError(f"{name}[{j}]: it has {n} elements")
+        return start + j
 
     # ----------------------------------------------------------------- frame inputs
     # The frame inputs below are the per-frame path: _accept's test and bookkeeping
@@ -392,14 +403,59 @@ class Estimator:
         """Advance the estimate to ``t_us`` (one control period ``dt`` s); returns x (18,).
 
         A steady period (every input fresh, no fallback, the filters and references
-        running, no gyro burst) is :func:`steady_period`, one compiled call; any other is
+        running, no gyro burst) is :func:`steady_period`, one compiled call
+        (:meth:`steady_args`, then :meth:`steady_done`); any other is
         :meth:`update_python`, which is also the steady period's reference (the same
         operations in the same order: the bits are the same)."""
+        args = self.steady_args(t_us, dt) if self.compiled else None
+        if args is not None:
+            return self.steady_done(steady_period(*args))
         consts = self._tick_constants(dt)
-        ages = self._ages(t_us, "imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel")
-        if self.compiled and max(ages) <= consts[0] and self._steady():
-            return self._update_steady(t_us, dt, consts)
+        ages = self._ages(t_us, *_STEADY_SOURCES)
         return self.update_python(t_us, dt, consts, ages)
+
+    def steady_args(self, t_us: int, dt: float) -> tuple | None:
+        """:func:`steady_period`'s arguments for the period to ``t_us``, or None when it is
+        not a steady period (:meth:`update`); nothing is changed either way (the period
+        is :meth:`steady_done` of the call's results, which another compiled call may
+        make: the flight controller's steady control period)."""
+        consts = self._tick_constants(dt)
+        last, stale = self.last, consts[0]
+        a, r, h, p, v = map(last.__getitem__, _STEADY_SOURCES)
+        # max(ages) <= stale (an input never received: inf), written out
+        if not (
+            a is not None and r is not None and h is not None and p is not None
+            and v is not None and (t_us - a) * 1e-6 <= stale and (t_us - r) * 1e-6 <= stale
+            and (t_us - h) * 1e-6 <= stale and (t_us - p) * 1e-6 <= stale
+            and (t_us - v) * 1e-6 <= stale and self._steady()
+        ):  # fmt: skip
+            return None
+        tc = consts[9]
+        geometry = self._geometry
+        correct = geometry is not None and tc > 0.0
+        if correct:
+            gain, winch, fresh = self._line_inputs(t_us, dt, tc, stale)
+            attach, ea = geometry[0], geometry[2]
+        else:
+            gain, winch, fresh = 0.0, self._no_winch, self._no_lines
+            attach, ea = self._no_winch, 0.0
+        return (
+            self._steady_consts, self._inputs, self._filtered, self.att_reference.value,
+            self.pos_filter.value, self.x, attach, winch, fresh,
+            float(self.alt_reference.value), float(self.alt_meas),
+            float(self.alt_filter.value), not self.filtered_once, correct, gain, ea,
+        )  # fmt: skip
+
+    def steady_done(self, results: tuple) -> np.ndarray:
+        """The steady period of :meth:`steady_args` made (``results``: what
+        :func:`steady_period` returned): the references' and the altitude's new values
+        kept, the gyro frames counted; returns a copy of x (18,)."""
+        self._burst = self._burst + 1 if self._rate_frames > 1 else 0
+        self._rate_frames = 0
+        att_ref, alt_ref = self.att_reference, self.alt_reference
+        att_ref.innov, alt_ref.value, alt_ref.innov, self.alt_filter.value = results
+        self.filtered_once = True
+        return self.x.copy()
 
     def _steady(self) -> bool:
         """No fallback, the filters and references started and not lost, an altimeter
@@ -413,30 +469,6 @@ class Estimator:
             or alt_ref.value is None or alt_ref.lost
             or (self._rate_frames > 1 and self._burst + 1 >= BURST_PERIODS)
         )  # fmt: skip
-
-    def _update_steady(self, t_us: int, dt: float, consts) -> np.ndarray:
-        """:meth:`update` of a steady period: :func:`steady_period`."""
-        stale, ref_gain, alt_tc, a, metres_per_rev, lu0, slip_gain, len_db, tens_min, tc = consts
-        self._burst = self._burst + 1 if self._rate_frames > 1 else 0
-        self._rate_frames = 0
-        geometry = self._geometry
-        correct = geometry is not None and tc > 0.0
-        if correct:
-            gain, winch, fresh = self._line_inputs(t_us, dt, tc, stale)
-            attach, ea = geometry[0], geometry[2]
-        else:
-            gain, winch, fresh = 0.0, self._no_winch, self._no_lines
-            attach, ea = self._no_winch, 0.0
-        att_ref, alt_ref = self.att_reference, self.alt_reference
-        att_innov, alt_ref.value, alt_ref.innov, self.alt_filter.value = steady_period(
-            self._steady_consts, self._inputs, self._filtered, att_ref.value,
-            self.pos_filter.value, self.x, attach, winch, fresh, float(alt_ref.value),
-            float(self.alt_meas), float(self.alt_filter.value), not self.filtered_once,
-            correct, gain, ea,
-        )  # fmt: skip
-        att_ref.innov = att_innov
-        self.filtered_once = True
-        return self.x.copy()
 
     def update_python(self, t_us: int, dt: float, consts=None, ages=None) -> np.ndarray:
         """:meth:`update` in Python, every period's case (the steady period's reference)."""

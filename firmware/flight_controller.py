@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .can.codegen import compile_frames_unpack, range_test
+from .can.codegen import FIELD_INT, compile_frames_payloads, compile_frames_unpack, range_test
 from .can.database import (
     AXIS_STATE_CLOSED_LOOP_CONTROL,
     AXIS_STATE_IDLE,
@@ -38,8 +38,9 @@ from .can.database import (
     turn_rate_to_motor_rps,
     turntable_message,
 )
+from .control_period import control_period
 from .controller import MultivariablePI, lowpass_coefficient, wind_feedforward_gain
-from .estimator import Estimator
+from .estimator import CONSTS_SIZE, Estimator
 from .failsafe import (
     FREEZE_CHECKED,
     DriveTrackInputs,
@@ -47,6 +48,7 @@ from .failsafe import (
     FailsafeInputs,
     FailsafeManager,
 )
+from .frame_kernel import SteadyRunLayout, steady_run
 from .gain_schedule import GainSchedule
 from .log_text import decimals_of, format_rows
 from .mavlink.contract import HOLD, MANUAL, MODE_NAMES, RECOVER, STANDBY, TRACK
@@ -54,8 +56,8 @@ from .parameters import ParamStore
 from .schedule_follower import SCHEDULE_PERIOD, ScheduleFollower
 from .scheduler import Scheduler, Task
 from .setpoint_shaping import shaped_step, shaping_at
-from .state_layout import LINE_LENGTHS, LU0, OUTPUT_C, PHI, THETA, ZD
 from .stall_guard import stall_guard
+from .state_layout import LINE_LENGTHS, LU0, OUTPUT_C, PHI, THETA, ZD
 from .tension_governor import TensionGovernor, hand_back
 from .turntable import TurntablePointer
 from .wind_schedule import high_wind_blend
@@ -267,11 +269,18 @@ class FlightController:
             mc.frame_id: mc for mc in self.codec.compiled.values() if ids[mc.frame_id] == 1
         }
         self._run_decoders: dict[tuple, object] = {}  # ids of a run -> on_frames' decoder
+        # runs first tried as a compiled steady run (_steady_run_lines; False: each frame's
+        # path in Python always, its reference)
+        self.steady_runs = True
+        # the control task's steady period as one compiled call (_steady_control; False:
+        # the task in Python always, its reference)
+        self.compiled_control = True
         self._input_vel = [self.codec.compiled[f"Winch{n}_Set_Input_Vel"] for n in (1, 2, 3)]
         self._input_vel_frames = self.codec.group_frames(self._input_vel)
         self._ramp_key = self._ceiling_key = None  # _ramp_rates', _pitch_ceiling's caches
         self._shaping_scheduled = False  # CTL_*_HW set: _ramp_rates follows the wind
         self._tt_input_vel = self.codec.compiled[turntable_message("Set_Input_Vel")]
+        self._load_kernels()
         self.scheduler = Scheduler(
             tasks, self.rate, exec_clock=exec_clock, record_jitter=realtime,
             cpu_clock=time.thread_time_ns if realtime else None,
@@ -422,6 +431,38 @@ class FlightController:
             handlers[f"LoadCell{n}"] = (self._on_tension, f"t, {i}, {{v}}")
         return handlers
 
+    def _frame_stores(self) -> dict:
+        """The handlers of :meth:`_frame_handlers` that, for a frame whose values are all
+        finite, only store them and note the frame's time, written out as data for the
+        compiled steady run (:mod:`firmware.frame_kernel`): message name -> (per signal:
+        (index into the estimator's ``_inputs`` or -1, the factor of the handler's
+        argument, index into ``tensions`` or -1), the handler's other statements as
+        source over ``est``, ``est_last`` (``est.last``) and the frame's time ``t``).
+        Each is its handler's effect, bit for bit
+        (``tests/firmware/test_steady_run_matches_the_frame_path.py``)."""
+        ix, d2r = Estimator.input_index, math.pi / 180.0
+        stores = {
+            "IMU_Attitude": ([(ix("att_meas", j), d2r, -1) for j in range(3)],
+                             ["est_last['imu_att'] = t"]),
+            "IMU_Rates": ([(ix("rate", j), d2r, -1) for j in range(3)],
+                          ["est_last['imu_rate'] = t", "est._rate_frames += 1"]),
+            "GNSS_Position": ([(ix("pos_ne", j), 1.0, -1) for j in range(2)],
+                              ["est_last['gnss_pos'] = t"]),
+            "GNSS_Velocity": ([(ix("v_ned", j), 1.0, -1) for j in range(3)],
+                              ["est_last['gnss_vel'] = t"]),
+        }  # fmt: skip
+        for i in range(3):
+            n = i + 1
+            stores[f"Winch{n}_Get_Encoder_Estimates"] = (
+                [(ix("enc_pos", i), 1.0, -1), (ix("enc_vel", i), 1.0, -1)],
+                [f"est_last['enc{n}'] = t"],
+            )
+            stores[f"LoadCell{n}"] = (  # its Tension (the Status unused)
+                [(ix("tension", i), 1.0, i), (-1, 1.0, -1)],
+                [f"est.tension_t_us[{i}] = t"],
+            )
+        return stores
+
     def _dispatch_table(self) -> dict:
         """(frame id, extended) -> (the message's path, its length, its ``unpack``): one
         lookup a frame. The path is ``path(msg, values)`` (``values`` the ``unpack`` of
@@ -452,8 +493,11 @@ class FlightController:
         n = len(codecs)
         if run:
             scope["unpack_frames"] = compile_frames_unpack(codecs)[0]
-            lines = ["def run(frames):", "    decoded = unpack_frames(frames)",
-                     "    if decoded is None:", "        return False"]  # fmt: skip
+            lines = ["def run(frames):"]
+            if self.steady_runs:
+                lines += [f"    {line}" for line in self._steady_run_lines(codecs, scope)]
+            lines += ["    decoded = unpack_frames(frames)", "    if decoded is None:",
+                      "        return False"]  # fmt: skip
             if n:
                 lines += [f"    {', '.join(f'f{i}' for i in range(n))}, = frames",
                           f"    {', '.join(f'v{i}' for i in range(n))}, = decoded"]  # fmt: skip
@@ -469,6 +513,97 @@ class FlightController:
         names = "+".join(mc.name for mc in codecs)
         exec(compile(source, f"<firmware frames {names}>", "exec"), scope)  # noqa: S102
         return scope["run" if run else "path"]
+
+    def _steady_run_lines(self, codecs, scope: dict) -> list[str]:
+        """The compiled steady run of a run of frames of ``codecs`` (:mod:`firmware.frame_kernel`),
+        as the first statements of its generated path (:meth:`_compile_frame_code`): in
+        lockstep, with every checked sensor frame's bytes new, one kernel call decodes the
+        run, checks every value (finite, a sensor frame's in range) and stores the values
+        of :meth:`_frame_stores`' handlers; then each frame's short branch of its block
+        (:meth:`_frame_block`) in Python, its handler's stores left out, and the other
+        handlers called with the decoded values. A run the kernel does not call steady
+        changes nothing and goes on to the path below. None for a run it does not take
+        (a message twice, a frame after the sync, the rig's link cut, an integer beyond
+        53 bits)."""
+        names = [mc.name for mc in codecs]
+        if (
+            not codecs or len(set(names)) != len(names) or "Rig_Link_Cut" in names
+            or ("Plant_Sync" in names and names[-1] != "Plant_Sync")
+        ):  # fmt: skip
+            return []
+        stores = self._frame_stores()
+        layout = SteadyRunLayout(codecs, FREEZE_CHECKED, {k: v[0] for k, v in stores.items()})
+        if any(
+            kind == FIELD_INT and length > 53
+            for kind, length in zip(layout.kinds, layout.fields[:, 3].tolist(), strict=True)
+        ):  # fmt: skip
+            return []
+        scope.update(
+            payloads=compile_frames_payloads(codecs)[0], steady_run=steady_run,
+            frombuffer=np.frombuffer, uint8=np.uint8, est=self.est, est_last=self.est.last,
+            no_last=(None, None), lb_get=self._last_bytes.get, out=layout.out,
+            s_offsets=layout.offsets, s_fields=layout.fields, s_spec=layout.spec,
+            s_limits=layout.limits, s_factor=layout.factor, fs=self.fs,
+        )  # fmt: skip
+        n = len(codecs)
+        checked = [i for i, mc in enumerate(codecs) if mc.name in FREEZE_CHECKED]
+        # a checked frame takes its short branch with new bytes, or with its last bytes
+        # again while they have not stood still for FS_FRZ_TMO (_plausible's own test)
+        lines = [
+            "if not self.realtime:",
+            "    d = payloads(frames)",
+            "    if d is None:",
+            "        return False",
+            f"    {', '.join(f'd{i}' for i in range(n))}, = d",
+            "    t = self.now_us",
+            *(f"    l{i} = lb_get({codecs[i].name!r}, no_last)" for i in checked),
+            *(f"    n{i} = l{i}[0] != d{i}" for i in checked),
+            "    if (",
+            *(f"        (n{i} or not_frozen(l{i}, t)) and" for i in checked),
+            "        steady_run(",
+            "            frombuffer(b''.join(d), uint8), s_offsets, s_fields, s_spec, s_limits,",
+            "            s_factor, est._inputs, self.tensions, out,",
+            "        )",
+            "    ):",
+            "        o = out.tolist()",
+            f"        self.counters.frames += {n}",
+        ]
+        scope["not_frozen"] = self._not_frozen
+        body = []
+        for i, mc in enumerate(codecs):
+            name = mc.name
+            body.append(f"# {name}")
+            first = layout.index[i]
+            # the integers' codes as the Python path's ints (exact: at most 53 bits)
+            values = [
+                f"int(o[{k}])" if layout.kinds[k] == FIELD_INT else f"o[{k}]"
+                for k in range(first, first + len(mc.signals))
+            ]
+            if name == "Plant_Sync":
+                body.append(f"self.on_sync({values[0]}, {values[1]})")
+                continue
+            if name in FREEZE_CHECKED:
+                body += [f"if n{i}:", f"    last_bytes[{name!r}] = (bytes(d{i}), t)"]
+                if source := FRAME_SOURCE.get(name):
+                    body.append(f"why[{source!r}] = 'silent'")
+            body += self.fs.vehicle_frame_hook_source(name, "fs")
+            if name in stores:
+                body += stores[name][1]
+            elif (handler := self._handlers.get(name)) is not None:
+                scope[f"handler{i}"], scope["d2r"] = handler[0], math.pi / 180.0
+                body.append(f"v{i} = ({', '.join(values)},)")
+                body.append(f"handler{i}({handler[1].format(v=f'v{i}')})")
+        # the frames' time and the window's dict are the same all through the run: the
+        # hooks' assignments of them made once
+        once, seen = {"fs.last_vehicle_us = t", "window = fs.window_ids"}, set()
+        for line in body:
+            if line in once:
+                if line in seen:
+                    continue
+                seen.add(line)
+            lines.append(f"        {line}")
+        lines.append("        return True")
+        return lines
 
     def _frame_block(self, i: int, mc, scope: dict) -> list[str]:
         """The statements that handle frame ``f{i}`` of message ``mc``, its values the
@@ -619,6 +754,13 @@ class FlightController:
             self.sensor_why[source] = "silent"
         return True
 
+    def _not_frozen(self, last: tuple, t_us: int) -> bool:
+        """A sensor frame's bytes the same as its last (``last``: those bytes and their
+        time) have not yet stood still for FS_FRZ_TMO at ``t_us`` (:meth:`_plausible`'s
+        freeze test, negated)."""
+        frz = self.p["FS_FRZ_TMO"]
+        return not (frz > 0 and (t_us - last[1]) * 1e-6 >= frz)
+
     def on_sync(self, t_us: int, counter: int) -> None:
         if counter == self.last_counter:
             self.counters.sync_repeats += 1
@@ -637,6 +779,10 @@ class FlightController:
     def _control_task(self, now_us: int) -> None:
         if self.loop_delay_s:
             time.sleep(self.loop_delay_s)
+        if self.compiled_control and self._steady_control(now_us):
+            if self.realtime:
+                self._send_commands()
+            return
         self.x_est = self.est.update(now_us, self.dt)
         self.fs.track_drives(self._drive_track_inputs(now_us), self.dt)
         if self.autostart and not self.armed and self.est.ready():
@@ -675,6 +821,83 @@ class FlightController:
             self.commands = self.commands + np.clip(-self.commands, -lim, lim)
         if self.realtime:
             self._send_commands()
+
+    def _load_kernels(self) -> None:
+        """The compiled steady run and steady control period loaded (or compiled) now, not
+        in the first periods that take them (as the estimator's and the law's kernels are):
+        each called once on scratch arrays of the types the flight passes, nothing of the
+        firmware's own touched."""
+        mc = self.codec.compiled["IMU_Attitude"]
+        layout = SteadyRunLayout([mc], FREEZE_CHECKED, {})
+        steady_run(np.frombuffer(bytes(mc.length), dtype=np.uint8), layout.offsets,
+                   layout.fields, layout.spec, layout.limits, layout.factor,
+                   np.zeros(len(self.est._inputs)), np.zeros(3), layout.out)  # fmt: skip
+        est, c = self.est, self.ctl
+        z3, z33 = np.zeros(3), np.zeros((3, 3))
+        law = [a.copy() for a in (c.Kd, c.Kp, c.Ki, c.Ki_pinv, c.C, c.x0, c.u0)]
+        law += [c._limits_array().copy(), c.integral.copy(), c.u_prev.copy(), c.Kw.copy(),
+                c.integrating_outputs.copy(), c.error.copy(), c.unconstrained.copy(),
+                c.limited.copy()]  # fmt: skip
+        control_period(
+            np.ones(CONSTS_SIZE), np.zeros(len(est._inputs)), np.zeros(len(est._filtered)),
+            z3.copy(), np.zeros(2), np.zeros(18), z33, z33.copy(), np.ones(3, dtype=bool), 0.0,
+            0.0, 0.0, True, True, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.1, 0.1, 0.1, self.dt,
+            5.0, False, *law, np.zeros(3),
+        )  # fmt: skip
+
+    def _steady_control(self, now_us: int) -> bool:
+        """The control task of a steady period (:mod:`firmware.control_period`): armed,
+        holding or tracking, no failsafe holding or relieving the winches, no restart to
+        report, the estimator's period steady (:meth:`Estimator.steady_args`), the base at
+        encoder zero, neither feed-forward, the governor, the stall guard, the
+        wind-scheduled speed limit nor the altitude acceleration limit in use. Then the
+        task's steps (the drive tracking, the estimate, the ramp under the pitch ceiling
+        and the leash, the law) with the arithmetic in one compiled call, the same
+        operations in the same order (the drive tracking, which reads nothing the
+        estimator writes, before it); False, with nothing done, for any other period (the
+        task in Python then)."""
+        p, fs, ctl, est = self.p, self.fs, self.ctl, self.est
+        mode = self.mode
+        if not (
+            self.armed and (mode == HOLD or mode == TRACK) and self.setpoint is not None
+            and self.target is not None and not (self.resumed and not self.resume_reported)
+            and not (fs.enabled and (fs.lock or fs.relieve)) and est.base_turn == 0.0
+            and p["WNCH_SPD_LW"] < 0.0 and not p["CTL_WIND_FF"] > 0 and not p["TG_ENABLE"]
+            and p["SG_PITCH"] < 0.0 and ctl.n_y == 3
+            and not (ctl._feedforward or ctl._ref_feedforward)
+        ):  # fmt: skip
+            return False
+        rates = self._ramp_rates()
+        if self._alt_accel > 0.0:
+            return False
+        args = est.steady_args(now_us, self.dt) if est.compiled else None
+        if args is None:
+            return False
+        dt = self.dt
+        fs.track_drives(self._drive_track_inputs(now_us), dt)
+        target = self._pitch_limited(fs.target(self.target))
+        sp, sp_rate = self.setpoint, self.setpoint_rate
+        commands = np.empty(3)
+        *res, m0, m1, m2, self._alt_speed, held, notice, lag, alpha = control_period(
+            *args, sp[0], sp[1], sp[2], float(target[0]), float(target[1]), float(target[2]),
+            rates[0], rates[1], rates[2], dt, p["CTL_ALT_LEASH"], self.alt_leash_held, ctl.Kd,
+            ctl.Kp, ctl.Ki, ctl.Ki_pinv, ctl.C, ctl.x0, ctl.u0, ctl._limits_array(),
+            ctl.integral, ctl.u_prev, ctl.Kw, ctl.integrating_outputs, ctl.error,
+            ctl.unconstrained, ctl.limited, commands,
+        )  # fmt: skip
+        self.x_est = est.steady_done(res)
+        self.alt_leash_held = held
+        if notice:  # _alt_leashed's, as it says it
+            leash = p["CTL_ALT_LEASH"]
+            self.event(f"altitude ramp waits: the vehicle {abs(lag):.1f} m behind its "
+                       f"set-point (CTL_ALT_LEASH {leash:g} m)", "notice")  # fmt: skip
+        sp_rate[0], sp_rate[1], sp_rate[2] = m0 / dt, m1 / dt, m2 / dt
+        sp[0] += m0
+        sp[1] += m1
+        sp[2] += m2
+        ctl.integrating = float(alpha)
+        self.commands = commands
+        return True
 
     def _stall_guarded(self, u):
         """The law's commands through the stall guard (``firmware/stall_guard.py``), its
@@ -830,13 +1053,16 @@ class FlightController:
         return target
 
     def _send_commands(self):
-        live = self.armed and self.mode != STANDBY
         idle, mpr = self.fs.idle_winches, self.metres_per_rev
         # Python floats of the float64 commands: the same quotients as numpy's scalars
-        sent = [v if live and i not in idle else 0.0 for i, v in enumerate(self.commands.tolist())]
+        v0, v1, v2 = self.commands.tolist()
+        if not (self.armed and self.mode != STANDBY):
+            v0 = v1 = v2 = 0.0
+        elif idle:  # a winch a failsafe idles is sent 0
+            v0, v1, v2 = (0.0 if 0 in idle else v0, 0.0 if 1 in idle else v1,
+                          0.0 if 2 in idle else v2)  # fmt: skip
+        sent = self._sent = (v0, v1, v2)  # as the drive-tracking inputs take them
         self.line_speed_sent[:] = sent
-        self._sent = tuple(sent)  # the same floats, as the drive-tracking inputs take them
-        v0, v1, v2 = sent
         # the three Set_Input_Vel frames (Input_Vel, Input_Torque_FF) in one generated call
         frames = self._input_vel_frames([v0 / mpr, 0.0, v1 / mpr, 0.0, v2 / mpr, 0.0])
         send_all = getattr(self.bus, "send_all", None)  # a bus that sends several at once
