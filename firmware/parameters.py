@@ -19,8 +19,8 @@ from pathlib import Path
 
 from .controller import FEEDFORWARD_PARAMS
 from .setpoint_shaping import PARAMETERS as _SHAPING_PARAMETERS
-from .state_layout import N_OUT, N_STATE  # noqa: F401 (the schedule's shapes)
 from .stall_guard import PARAMETERS as _STALL_GUARD_PARAMETERS
+from .state_layout import N_OUT, N_STATE  # noqa: F401 (the schedule's shapes)
 from .tension_governor import PARAMETERS as _GOVERNOR_PARAMETERS
 
 N_WINCH = 3
@@ -194,7 +194,10 @@ def _base_definitions() -> list[ParamDef]:
         # the minimum-tension governor's, declared beside it (firmware/tension_governor.py)
         *(d(n, v, lo, hi, u, txt, integer=i) for n, v, lo, hi, u, txt, i in _GOVERNOR_PARAMETERS),
         # the stall guard's, declared beside it (firmware/stall_guard.py)
-        *(d(n, v, lo, hi, u, txt, integer=i) for n, v, lo, hi, u, txt, i in _STALL_GUARD_PARAMETERS),
+        *(
+            d(n, v, lo, hi, u, txt, integer=i)
+            for n, v, lo, hi, u, txt, i in _STALL_GUARD_PARAMETERS
+        ),
     ]
 
 

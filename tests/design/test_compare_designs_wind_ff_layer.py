@@ -15,8 +15,9 @@ def runs(vehicle, tmp_path_factory):
     out = tmp_path_factory.mktemp("cmp")
     # two winds: the feed-forward needs the schedule's slope dx0/dw between points
     args = (vehicle, [8.0, 10.0], [], 0, [1], 1.0, out)
-    return run_design("lqi-split", *args), run_design("lqi-split", *args,
-                                                       layers={"CTL_WIND_FF": 1.0})
+    return run_design("lqi-split", *args), run_design(
+        "lqi-split", *args, layers={"CTL_WIND_FF": 1.0}
+    )
 
 
 def test_the_layer_shortens_the_wind_steps_pitch_recovery(runs):

@@ -20,7 +20,8 @@ from plant_sim.wind import WindConfig, wind_series
 from tools.experiments.run_metrics import read_truth
 from tools.rig.closed_loop import run_in_process
 
-SHORT = Path(__file__).resolve().parents[1] / "data" / "short.toml"
+ROOT = Path(__file__).resolve().parents[2]
+SHORT = ROOT / "tests" / "data" / "short.toml"
 F32 = np.float32
 
 
@@ -54,12 +55,13 @@ def test_off_by_default():
 def _pitch_after(u, seconds=3.0):
     """bat_paper from its trim at 8 m/s and 10 deg, steady wind, with the line speed
     commands ``u`` held: the pitch (deg) and the altitude change (m) after ``seconds``."""
-    vehicle = load_vehicle(Path(__file__).resolve().parents[2] / "plant_sim/vehicles/bat_paper.toml")
+    vehicle = load_vehicle(ROOT / "plant_sim/vehicles/bat_paper.toml")
     tr = trim(vehicle, 8.0, 150.0, math.radians(10.0))
     h = 0.002
     grid = np.arange(int(seconds / h)) * h
     wind = wind_series(WindConfig(mean_speed=8.0, reference_height=150.0), grid).model_input()
-    xs = integrate(tr.state.copy(), np.asarray(u, dtype=float).reshape(1, 3), wind, tr.params, h, 50)
+    ucmd = np.asarray(u, dtype=float).reshape(1, 3)
+    xs = integrate(tr.state.copy(), ucmd, wind, tr.params, h, 50)
     return math.degrees(xs[-1, THETA]), -(xs[-1, ZD] - tr.state[ZD])
 
 
@@ -95,9 +97,10 @@ def test_in_the_loop(short_params, tmp_path):
     under the 5 deg trim (3 deg) reels the fore line in against the aft lines and holds
     the pitch lower."""
     off = _fly(short_params, tmp_path / "off")
-    high = _fly(short_params, tmp_path / "high", SG_PITCH=40.0)
+    _fly(short_params, tmp_path / "high", SG_PITCH=40.0)
     low = _fly(short_params, tmp_path / "low", SG_PITCH=3.0, SG_GAIN=0.2)
-    assert (tmp_path / "off" / "truth.csv").read_bytes() == (tmp_path / "high" / "truth.csv").read_bytes()
+    truth = [(tmp_path / k / "truth.csv").read_bytes() for k in ("off", "high")]
+    assert truth[0] == truth[1]
     fore = low["ucmd_fore"] - off["ucmd_fore"]
     aft = low["ucmd_aft_stbd"] - off["ucmd_aft_stbd"]
     assert fore.min() < -0.05 and aft.max() > 0.02
@@ -108,7 +111,7 @@ def test_the_stored_layer():
     """``turbulence/stall_guard.parm``, flown on both vehicles: 13 deg, 0.2 (m/s)/deg; at
     14 deg the fore line is reeled in 0.2 m/s against the law."""
     store = ParamStore()
-    store.load_parm(Path(__file__).resolve().parents[2] / "tools/experiments/results/turbulence/stall_guard.parm")
+    store.load_parm(ROOT / "tools/experiments/results/turbulence/stall_guard.parm")
     p = store.values
     zero = np.zeros(3, dtype=F32)
     assert stall_guard(zero, math.radians(13.0), p["SG_PITCH"], p["SG_GAIN"], 1.0) is zero

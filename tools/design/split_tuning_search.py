@@ -94,8 +94,9 @@ def search(vehicle, winds, grid, progress=None, setpoint_path: str = "step",
     for w in winds:
         rows = []
         for mult in grid:
-            rows.append(evaluate(vehicle, float(w), mult, setpoint_path, alt_accel, split_table,
-                                 layers))
+            rows.append(
+                evaluate(vehicle, float(w), mult, setpoint_path, alt_accel, split_table, layers)
+            )
             k += 1
             if progress:
                 progress(k, n, rows[-1])
@@ -141,8 +142,7 @@ def run(args) -> int:
 
     table = load_split_tuning(args.split_tuning) if args.split_tuning else None
     layers = read_layers(args.params, require=False) if args.params else {}
-    result = search(vehicle, winds, grid, progress, args.setpoint_path, args.alt_acc, table,
-                    layers)
+    result = search(vehicle, winds, grid, progress, args.setpoint_path, args.alt_acc, table, layers)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     text = "# lta tune-split\n\n" + format_table(result)

@@ -377,8 +377,11 @@ def soak_failures(s: dict) -> list[str]:
 def format_soak(s: dict) -> str:
     lines = [
         f"lockstep soak: {s['hours']:g} h simulated"
-        + (f" (the first of a {s['plan_hours']:g} h plan)"
-           if s.get("plan_hours", s["hours"]) != s["hours"] else "")
+        + (
+            f" (the first of a {s['plan_hours']:g} h plan)"
+            if s.get("plan_hours", s["hours"]) != s["hours"]
+            else ""
+        )
         + f" in {s['wall_seconds']:.0f} s "
         f"({s['x_realtime']:.1f}x real time), seed {s['seed']}, Dryden scale "
         f"{s.get('turbulence_scale', TURBULENCE):g}"
