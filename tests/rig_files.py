@@ -58,3 +58,26 @@ def fly_in_process(out: Path, gains: Path, data: dict, extra: dict | None = None
     _, rig = prepare_params(sc, out, str(gains))
     values = {**read_layers([gains, rig], require=False), **(extra or {})}
     return run_in_process(sc, values, out, tap_bus=False), sc
+
+
+def record_frame_runs(values: dict, seconds: float, scenario: Path = DATA / "short.toml") -> list:
+    """The firmware's runs of frames (each call of ``on_frames``, as the in-process bus's
+    light frames) over the first ``seconds`` of ``scenario`` flown with ``values``: the
+    recorded input the twin-controller tests replay into a compiled and a pure-Python
+    controller."""
+    from tools.rig.inproc_bus import Frame
+
+    runs = []
+
+    def attach(fc):
+        batch = fc.on_frames
+
+        def keep(frames):
+            runs.append([Frame(m.arbitration_id, m.is_extended_id, m.dlc, bytes(m.data))
+                         for m in frames])  # fmt: skip
+            batch(frames)
+
+        fc.on_frames = keep
+
+    run_in_process(load_scenario(scenario), values, None, attach=attach, duration=seconds)
+    return runs

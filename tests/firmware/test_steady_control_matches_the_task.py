@@ -17,14 +17,14 @@ import struct
 
 import numpy as np
 import pytest
-from rig_files import DATA
+from rig_files import DATA, record_frame_runs
 
 from firmware import flight_controller
 from firmware.can.database import CanCodec
 from firmware.flight_controller import FlightController
 from firmware.parameters import read_parm
 from plant_sim.scenario import load_scenario
-from tools.rig.closed_loop import firmware_params, mission_of, run_in_process
+from tools.rig.closed_loop import firmware_params, mission_of
 from tools.rig.inproc_bus import Frame, InProcessBus
 
 SHORT = DATA / "short.toml"
@@ -38,23 +38,6 @@ def values(rig_params):
 
 def _bits(values):
     return [struct.pack("<d", float(v)) for v in np.ravel(values)]
-
-
-def _record_runs(values, seconds: float) -> list[list]:
-    runs = []
-
-    def attach(fc):
-        batch = fc.on_frames
-
-        def keep(frames):
-            runs.append([Frame(m.arbitration_id, m.is_extended_id, m.dlc, bytes(m.data))
-                         for m in frames])  # fmt: skip
-            batch(frames)
-
-        fc.on_frames = keep
-
-    run_in_process(load_scenario(SHORT), values, None, attach=attach, duration=seconds)
-    return runs
 
 
 def _state(fc):
@@ -78,7 +61,7 @@ def test_steady_control_is_the_control_task(values, tmp_path, monkeypatch):
     sc = load_scenario(SHORT)
     # a leash short enough to hold in the climb, a pitch ceiling (8 m/s) under the step's
     flown = {**values, "CTL_ALT_LEASH": 0.4, "ENV_PITCH_HW": 2.0, "ENV_HW_FULL": 8.5}
-    runs = _record_runs(flown, 6.0)  # the frames of the flight the twins fly
+    runs = record_frame_runs(flown, 6.0)  # the frames of the flight the twins fly
     codec = CanCodec(frame_type=Frame)
     att = codec.compiled["IMU_Attitude"].frame_id
     calls = [0]

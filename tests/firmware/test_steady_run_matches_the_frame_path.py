@@ -20,7 +20,7 @@ import struct
 
 import numpy as np
 import pytest
-from rig_files import DATA
+from rig_files import DATA, record_frame_runs
 
 from firmware import flight_controller
 from firmware.can.database import CanCodec
@@ -28,7 +28,7 @@ from firmware.flight_controller import FlightController
 from firmware.frame_kernel import SteadyRunLayout
 from firmware.parameters import read_parm
 from plant_sim.scenario import load_scenario
-from tools.rig.closed_loop import firmware_params, mission_of, run_in_process
+from tools.rig.closed_loop import firmware_params, mission_of
 from tools.rig.inproc_bus import Frame, InProcessBus
 
 SHORT = DATA / "short.toml"
@@ -91,24 +91,6 @@ def test_kernel_stores_only_a_steady_run():
         inputs, tensions = np.full(4, 7.0), np.full(3, 7.0)
         assert not layout.run(bad, inputs, tensions)
         assert (inputs == 7.0).all() and (tensions == 7.0).all()  # nothing written
-
-
-def _record_runs(values, seconds: float) -> list[list]:
-    sc = load_scenario(SHORT)
-    runs = []
-
-    def attach(fc):
-        batch = fc.on_frames
-
-        def keep(frames):
-            runs.append([Frame(m.arbitration_id, m.is_extended_id, m.dlc, bytes(m.data))
-                         for m in frames])  # fmt: skip
-            batch(frames)
-
-        fc.on_frames = keep
-
-    run_in_process(sc, values, None, attach=attach, duration=seconds)
-    return runs
 
 
 def _spoil(runs, codec, rate):
@@ -180,7 +162,7 @@ def _state(fc):
 def test_steady_run_leaves_the_firmware_as_the_python_path(values, tmp_path, monkeypatch):
     sc = load_scenario(SHORT)
     codec = CanCodec(frame_type=Frame)
-    runs = _spoil(_record_runs(values, 6.0), codec, sc.control_rate)
+    runs = _spoil(record_frame_runs(values, 6.0), codec, sc.control_rate)
     calls = {True: 0, False: 0}
 
     def counted(*args):
