@@ -7,8 +7,9 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from rig_files import REPO, session_params
+from rig_files import DATA, REPO, session_params
 
+from firmware.parameters import read_parm
 from plant_sim.vehicle import load_vehicle
 from tools.rig.can_hub import start_hub
 
@@ -38,6 +39,15 @@ def rig_params(tmp_path_factory):
     """``rig_params(scenario_path)`` -> (gains.parm, rig.parm): the gain schedule designed
     once per session, and the scenario's rig calibration."""
     return lambda scenario_path: session_params(tmp_path_factory, scenario_path)
+
+
+@pytest.fixture(scope="session")
+def short_values(rig_params) -> dict:
+    """The parameter values ``tests/data/short.toml`` is flown with in one process: the
+    session's gain schedule under the scenario's rig calibration (``run_in_process``'s
+    ``params``). A fresh copy per use is the caller's to make before changing it."""
+    gains, rig = rig_params(DATA / "short.toml")
+    return {**read_parm(gains), **read_parm(rig)}
 
 
 @pytest.fixture(scope="module")

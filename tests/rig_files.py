@@ -81,3 +81,19 @@ def record_frame_runs(values: dict, seconds: float, scenario: Path = DATA / "sho
 
     run_in_process(load_scenario(scenario), values, None, attach=attach, duration=seconds)
     return runs
+
+
+def twin_controllers(values: dict, scenario, codec, name: str) -> tuple:
+    """Two flight controllers alike (the same parameters, codec and mission, autostart),
+    each on its own in-process bus named after ``name``: the twin-controller tests feed
+    both the same recorded runs, one on a compiled path and one on its Python reference."""
+    from firmware.flight_controller import FlightController
+    from tools.rig.closed_loop import firmware_params, mission_of
+    from tools.rig.inproc_bus import InProcessBus
+
+    return tuple(
+        FlightController(firmware_params(values, scenario.control_rate),
+                         InProcessBus(f"{name}-{i}"), codec=codec, mission=mission_of(scenario),
+                         autostart=True)
+        for i in range(2)
+    )  # fmt: skip

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from firmware.parameters import ParamStore, read_parm
+from firmware.parameters import ParamStore
 from firmware.stall_guard import stall_guard
 from plant_sim.integrator import integrate
 from plant_sim.scenario import load_scenario
@@ -81,24 +81,18 @@ def test_its_differential_lowers_the_nose_on_the_plant():
     assert abs(dz_guard) < 0.5 * abs(dz_collective)
 
 
-@pytest.fixture(scope="module")
-def short_params(rig_params):
-    gains, rig = rig_params(SHORT)
-    return {**read_parm(gains), **read_parm(rig)}
-
-
 def _fly(params, out, **over):
     run_in_process(load_scenario(SHORT), {**params, **over}, out)
     return read_truth(out / "truth.csv")
 
 
-def test_in_the_loop(short_params, tmp_path):
+def test_in_the_loop(short_values, tmp_path):
     """A limit never reached leaves the flight bit for bit as without the guard; a limit
     under the 5 deg trim (3 deg) reels the fore line in against the aft lines and holds
     the pitch lower."""
-    off = _fly(short_params, tmp_path / "off")
-    _fly(short_params, tmp_path / "high", SG_PITCH=40.0)
-    low = _fly(short_params, tmp_path / "low", SG_PITCH=3.0, SG_GAIN=0.2)
+    off = _fly(short_values, tmp_path / "off")
+    _fly(short_values, tmp_path / "high", SG_PITCH=40.0)
+    low = _fly(short_values, tmp_path / "low", SG_PITCH=3.0, SG_GAIN=0.2)
     truth = [(tmp_path / k / "truth.csv").read_bytes() for k in ("off", "high")]
     assert truth[0] == truth[1]
     fore = low["ucmd_fore"] - off["ucmd_fore"]

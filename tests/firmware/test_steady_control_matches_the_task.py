@@ -16,24 +16,14 @@ After every run the two are the same, and most periods did take the compiled cal
 import struct
 
 import numpy as np
-import pytest
-from rig_files import DATA, record_frame_runs
+from rig_files import DATA, record_frame_runs, twin_controllers
 
 from firmware import flight_controller
 from firmware.can.database import CanCodec
-from firmware.flight_controller import FlightController
-from firmware.parameters import read_parm
 from plant_sim.scenario import load_scenario
-from tools.rig.closed_loop import firmware_params, mission_of
-from tools.rig.inproc_bus import Frame, InProcessBus
+from tools.rig.inproc_bus import Frame
 
 SHORT = DATA / "short.toml"
-
-
-@pytest.fixture(scope="module")
-def values(rig_params):
-    gains, rig = rig_params(SHORT)
-    return {**read_parm(gains), **read_parm(rig)}
 
 
 def _bits(values):
@@ -57,10 +47,10 @@ def _state(fc):
     }  # fmt: skip
 
 
-def test_steady_control_is_the_control_task(values, tmp_path, monkeypatch):
+def test_steady_control_is_the_control_task(short_values, tmp_path, monkeypatch):
     sc = load_scenario(SHORT)
     # a leash short enough to hold in the climb, a pitch ceiling (8 m/s) under the step's
-    flown = {**values, "CTL_ALT_LEASH": 0.4, "ENV_PITCH_HW": 2.0, "ENV_HW_FULL": 8.5}
+    flown = {**short_values, "CTL_ALT_LEASH": 0.4, "ENV_PITCH_HW": 2.0, "ENV_HW_FULL": 8.5}
     runs = record_frame_runs(flown, 6.0)  # the frames of the flight the twins fly
     codec = CanCodec(frame_type=Frame)
     att = codec.compiled["IMU_Attitude"].frame_id
@@ -72,12 +62,7 @@ def test_steady_control_is_the_control_task(values, tmp_path, monkeypatch):
 
     kernel = flight_controller.control_period
     monkeypatch.setattr(flight_controller, "control_period", counted)
-    buses = [InProcessBus(f"steady-control-{i}-{id(tmp_path)}") for i in range(2)]
-    fast, ref = (
-        FlightController(firmware_params(flown, sc.control_rate), bus, codec=codec,
-                         mission=mission_of(sc), autostart=True)
-        for bus in buses
-    )  # fmt: skip
+    fast, ref = twin_controllers(flown, sc, codec, f"steady-control-{id(tmp_path)}")
     ref.compiled_control = False
     for k, run in enumerate(runs):
         if 420 <= k < 470:  # the AHRS silent for half a second
@@ -104,5 +89,5 @@ def test_steady_control_is_the_control_task(values, tmp_path, monkeypatch):
     assert fast.armed and 0.5 * len(runs) < calls[0] < len(runs) - 80
     # the flight's calls have the types of the call that loaded the kernel at the start
     assert len(kernel.signatures) == 1
-    for bus in buses:
-        bus.shutdown()
+    for fc in (fast, ref):
+        fc.bus.shutdown()

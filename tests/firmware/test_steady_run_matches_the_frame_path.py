@@ -19,25 +19,15 @@ import random
 import struct
 
 import numpy as np
-import pytest
-from rig_files import DATA, record_frame_runs
+from rig_files import DATA, record_frame_runs, twin_controllers
 
 from firmware import flight_controller
 from firmware.can.database import CanCodec
-from firmware.flight_controller import FlightController
 from firmware.frame_kernel import SteadyRunLayout
-from firmware.parameters import read_parm
 from plant_sim.scenario import load_scenario
-from tools.rig.closed_loop import firmware_params, mission_of
-from tools.rig.inproc_bus import Frame, InProcessBus
+from tools.rig.inproc_bus import Frame
 
 SHORT = DATA / "short.toml"
-
-
-@pytest.fixture(scope="module")
-def values(rig_params):
-    gains, rig = rig_params(SHORT)
-    return {**read_parm(gains), **read_parm(rig)}
 
 
 def _bits(values):
@@ -159,10 +149,10 @@ def _state(fc):
     }  # fmt: skip
 
 
-def test_steady_run_leaves_the_firmware_as_the_python_path(values, tmp_path, monkeypatch):
+def test_steady_run_leaves_the_firmware_as_the_python_path(short_values, tmp_path, monkeypatch):
     sc = load_scenario(SHORT)
     codec = CanCodec(frame_type=Frame)
-    runs = _spoil(record_frame_runs(values, 6.0), codec, sc.control_rate)
+    runs = _spoil(record_frame_runs(short_values, 6.0), codec, sc.control_rate)
     calls = {True: 0, False: 0}
 
     def counted(*args):
@@ -172,12 +162,7 @@ def test_steady_run_leaves_the_firmware_as_the_python_path(values, tmp_path, mon
 
     kernel = flight_controller.steady_run
     monkeypatch.setattr(flight_controller, "steady_run", counted)
-    buses = [InProcessBus(f"steady-run-{i}-{id(tmp_path)}") for i in range(2)]
-    fast, ref = (
-        FlightController(firmware_params(values, sc.control_rate), bus, codec=codec,
-                         mission=mission_of(sc), autostart=True)
-        for bus in buses
-    )  # fmt: skip
+    fast, ref = twin_controllers(short_values, sc, codec, f"steady-run-{id(tmp_path)}")
     ref.steady_runs = False
     for k, run in enumerate(runs):
         fast.on_frames(run)
@@ -191,5 +176,5 @@ def test_steady_run_leaves_the_firmware_as_the_python_path(values, tmp_path, mon
     assert len(kernel.signatures) == 1
     assert fast.counters.frozen_frames > 0 and fast.counters.out_of_range > 0
     assert fast.est.rejected > 0 and fast.armed
-    for bus in buses:
-        bus.shutdown()
+    for fc in (fast, ref):
+        fc.bus.shutdown()

@@ -16,6 +16,7 @@ jitter (``soak.json``).
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import socket
@@ -36,6 +37,7 @@ from tools.rig.closed_loop import run_in_process
 WIND_STEP_S = 120.0  # s between changes of the mean wind
 FAULT_EVERY_S = 300.0  # s: one fault per slot, at a random time inside it
 COMMAND_EVERY_S = 180.0  # s between operator set-points
+RECOVERY_ROOM_S = 30.0  # s of flight a fault must leave after its end (to see it recover)
 ENVELOPE = (4.0, 25.0)  # m/s
 # Dryden scale of the soak: 0.5, the fault table's. There (``lta turbulence --scale 0.5``)
 # no tether goes slack at any mean wind of 4-25 m/s; at 1.0 one is slack 4-8 % of the time
@@ -74,7 +76,7 @@ def soak_plan(hours: float, seed: int, scale: float = TURBULENCE,
         slot = k * FAULT_EVERY_S
         room = FAULT_EVERY_S - case.duration - 60.0
         start = round(slot + 30.0 + float(rng.uniform(0.0, max(0.0, room - 30.0))), 2)
-        if start + case.duration + 30.0 > duration:
+        if start + case.duration + RECOVERY_ROOM_S > duration:
             break
         faults.append({"case": case.name, **case.fault, "start": start, "duration": case.duration})
     commands = []
@@ -106,12 +108,14 @@ def soak_plan(hours: float, seed: int, scale: float = TURBULENCE,
 def plan_until(plan: dict, stop_at: float) -> dict:
     """The first ``stop_at`` s of a soak plan: the same wind, faults and commands (a
     plan's draws depend on its hours, so a shorter plan is not its beginning), cut there.
-    A fault still running at ``stop_at`` is left out, as a fault the plan would not start.
-    For replaying the start of a long soak with other layers."""
-    sc = json.loads(json.dumps(plan["scenario"]))
+    A fault without :data:`RECOVERY_ROOM_S` of flight after its end is left out, as
+    :func:`soak_plan` leaves it out at the plan's end (its case's set-points, if any, stay
+    with the commands). For replaying the start of a long soak with other layers."""
+    sc = copy.deepcopy(plan["scenario"])
     sc["run"]["duration"] = float(stop_at)
     sc["wind"]["steps"] = [w for w in sc["wind"]["steps"] if w["time"] < stop_at]
-    faults = [f for f in plan["faults"] if f["start"] + f["duration"] < stop_at]
+    faults = [f for f in plan["faults"]
+              if f["start"] + f["duration"] + RECOVERY_ROOM_S <= stop_at]  # fmt: skip
     sc["faults"] = [{k: v for k, v in f.items() if k != "case"} for f in faults]
     commands = [c for c in plan["commands"] if c["time"] < stop_at]
     return {"scenario": sc, "faults": faults, "commands": commands}
