@@ -155,12 +155,17 @@ def test_several_ground_stations_each_answered_on_its_own(tmp_path):
             assert pump(ab, seen, 20)
             assert seen()[-1] == pytest.approx(0.6)
 
-            # Everyone is sent the telemetry; WINCH_STATUS carries the vehicle's time.
+            # Everyone is sent the telemetry; WINCH_STATUS carries the vehicle's time. The
+            # wait is for ATTITUDE too: it is streamed at its own rate, and under -n 2 the
+            # winch messages can all arrive before the next one does.
             for v in ab:
                 v.tm.latest.clear()
-                assert pump(ab, lambda v=v: all(v.tm.get("WINCH_STATUS", c)
-                                                for c in WINCH_COMPONENTS), 20)  # fmt: skip
-                assert v.tm.get("ATTITUDE") is not None
+
+                def telemetry(v=v):
+                    winches = all(v.tm.get("WINCH_STATUS", c) for c in WINCH_COMPONENTS)
+                    return winches and v.tm.get("ATTITUDE") is not None
+
+                assert pump(ab, telemetry, 20)
                 for c in WINCH_COMPONENTS:
                     t_s = v.tm.get("WINCH_STATUS", c).time_usec * 1e-6
                     assert v.vehicle_s - 1.0 <= t_s <= v.vehicle_s + 0.6, (t_s, v.vehicle_s)
