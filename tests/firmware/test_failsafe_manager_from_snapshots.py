@@ -145,6 +145,32 @@ def test_wind_beyond_the_envelope_descends_then_stays_at_the_altitude_reached():
     assert r.fs.target((170.0, 0.2, 0.1)) == (170.0, 0.2, 0.1)
 
 
+def test_the_stored_30_s_wind_mean_rides_out_a_gust_and_descends_on_the_mean():
+    """``turbulence/wind_mean30.parm`` (FS_WIND_TC 30 s against the default 5 s), from a
+    25 m/s mean, by hand (the 20 Hz low-pass is within 0.1 s of the continuous one): a 10 s
+    gust to 30 m/s takes the 5 s mean to 25 + 5 (1 - e^-2) = 29.3 m/s, over FS_WIND_MAX
+    27, and the 30 s mean to 25 + 5 (1 - e^-1/3) = 26.4 m/s, under it; a mean of 28 m/s
+    takes the 30 s one over 27 after 30 ln 3 = 33.0 s."""
+    from pathlib import Path
+
+    from firmware.parameters import read_parm
+
+    layer = Path(__file__).resolve().parents[2] / "tools/experiments/results/turbulence"
+    slow = read_parm(layer / "wind_mean30.parm")
+    assert slow == {"FS_WIND_TC": 30.0}
+    for params, descends in (({}, True), (slow, False)):
+        r = Run(**params)
+        r.run(1.0, wind_raw=25.0)  # the low-pass starts at the first reading
+        r.run(10.0, wind_raw=30.0)
+        assert bool(r.said("failsafe: wind beyond envelope")) is descends
+    r = Run(**slow)
+    r.run(1.0, wind_raw=25.0)
+    t0 = r.now_us
+    r.run(40.0, wind_raw=28.0)
+    ((t_det, _, _),) = r.said("failsafe: wind beyond envelope")
+    assert 32.9 <= (t_det - t0) * 1e-6 <= 33.1  # the rule has no persistence time
+
+
 def test_lost_gnss_is_the_estimators_fallback():
     r = Run()
     r.run(1.0)

@@ -347,3 +347,28 @@ def test_the_flown_schedule_layers_load():
     g = TensionGovernor.from_params(p, DT)
     assert [g.frac_at(w) for w in (21.0, 24.0)] == [0.8, 0.5]
     assert g.frac_at(22.5) == pytest.approx(0.65)
+
+
+def test_the_halved_reel_in_layer():
+    """``tg_reel025.parm`` over ``tg_frac08.parm``, through the parameter table: a line in a
+    lull at 1 kN under a 30 s mean of 5 kN (floor 0.8 x 5 = 4 kN, cap 1 (m/s)/kN x -3 kN)
+    is reeled in at the layer's 0.25 m/s, not the default 0.5; reached from 0 at the
+    governor's 2 m/s^2 in 0.125 s (13 periods of 0.01 s)."""
+    from pathlib import Path
+
+    layers = Path(__file__).resolve().parents[2] / "tools/experiments/results/turbulence"
+    speeds = []
+    for files in (["tg_frac08.parm"], ["tg_frac08.parm", "tg_reel025.parm"]):
+        p = ParamStore()
+        for f in files:
+            p.load_parm(layers / f)
+        g = TensionGovernor.from_params(p, DT)
+        g.step([0.0] * 3, [5000.0] * 3, [0.0] * 3)  # the slow mean starts at 5 kN
+        u = np.zeros(3, dtype=np.float32)
+        for k in range(40):
+            u = g.step([0.0] * 3, [1000.0] * 3, u)
+            if k == 11:
+                assert u[0] > -0.25
+        assert g.floor[0] == pytest.approx(0.8 * 5000.0, rel=0.02)
+        speeds.append(float(u[0]))
+    assert speeds == pytest.approx([-0.5, -0.25], abs=1e-6)
