@@ -249,6 +249,12 @@ class FailsafeManager:
         self._relieve_rules = [r for r in self.rules if r.action == "relieve"]
         self.enabled = bool(p["FS_ENABLE"])
         self.wall_lost = False  # "CAN bus silent" raised on wall time (lockstep)
+        # a step with every rule at rest first tried as one quiet test (:meth:`_quiet`;
+        # False: the rules' loop always, its reference)
+        self.quiet_steps = True
+        # every rule inactive with no condition holding (since_us None), as the last step
+        # left them: only then does a quiet step change nothing in the rules
+        self._at_rest = False
 
     # ---------------------------------------------------------------- frame hooks
     def on_vehicle_frame(self, name: str, t_us: int) -> None:
@@ -472,6 +478,8 @@ class FailsafeManager:
         dt = PERIOD_US * 1e-6 if self.last_us is None else (now_us - self.last_us) * 1e-6
         self.last_us = now_us
         self._measure(now_us, dt)
+        if self.quiet_steps and self._at_rest and self._quiet(now_us):
+            return self._actions  # the loop below would only set since_us None again
         silent = self._by_name["CAN bus silent"]
         changed = False
         for r in self.rules:
@@ -511,7 +519,62 @@ class FailsafeManager:
                         )
         if changed or any(r.active for r in self._relieve_rules):
             self._apply()
+        self._at_rest = not any(r.active or r.since_us is not None for r in self.rules)
         return self._actions
+
+    def _quiet(self, now_us: int) -> bool:
+        """Whether no rule's condition holds at ``now_us`` (on :attr:`inputs`): every
+        condition of :meth:`_rules` returning None, written out as one test, in the same
+        comparisons (a NaN compares false in both), with the parameters read once. The
+        conditions only read, so with every rule at rest a quiet step is the loop's
+        (``tests/firmware/test_failsafe_quiet_step_matches_the_rules.py``)."""
+        inp, p = self.inputs, self.p
+        inf = math.inf
+        last = self.last_vehicle_us
+        if last is not None and (now_us - last) * 1e-6 > p["FS_BUS_TMO"]:
+            return False  # CAN bus silent
+        drv_tmo, trk = p["FS_DRV_TMO"], p["FS_DRV_TRK"]
+        for i in range(3):
+            beat = inp.drive_heartbeat_us[i]
+            if beat is not None and (now_us - beat) * 1e-6 > drv_tmo:
+                return False  # winch silent
+            if self.error_since_us[i] is not None or abs(self.track[i]) > trk:
+                return False  # winch error, winch tracking
+        ages, tmo = inp.sensor_age_s, p["FS_SENS_TMO"]
+        for s in ("imu_att", "imu_rate", "alt", "gnss_pos", "gnss_vel"):
+            age = ages[s]
+            if age != inf and age > tmo:
+                return False  # IMU, altimeter or GNSS lost
+        if (
+            self.att_innov_lp > math.radians(p["FS_ATT_INNOV"])
+            or self.alt_innov_lp > p["FS_ALT_INNOV"]
+        ):
+            return False  # attitude or altitude inconsistent
+        lo, hi, slip = p["FS_TENS_MIN"], p["FS_TENS_MAX"], p["FS_SLIP_M"]
+        for i in range(3):
+            seen = self.lc_last_us[i]
+            age = inf if seen is None else (now_us - seen) * 1e-6
+            if not age > tmo:  # a tension read (_tension): slack or overload
+                t = float(inp.tensions[i])
+                if t < lo or t > hi:
+                    return False
+            if (seen is not None or last is not None) and age > tmo:
+                return False  # load cell lost
+            if abs(inp.line_slip_m[i]) > slip:
+                return False  # tether slip
+        w = self.wind_lp
+        if w is not None:
+            wind_rule = self._by_name["wind beyond envelope"]
+            limit = p["FS_WIND_MAX"] - (p["FS_WIND_HYS"] if wind_rule.active else 0.0)
+            if w > limit:
+                return False  # wind beyond envelope
+        heard = self.wind_last_us
+        if heard is not None and (now_us - heard) * 1e-6 > ANEMOMETER_TMO_S:
+            return False  # anemometer lost
+        return not (
+            self.bus_ratio < p["FS_BUS_MIN"] or self.bus_dup > 1.5
+            or self.junk_rate > p["FS_BUS_JUNK"] or inp.gcs_lost
+        )  # fmt: skip
 
     def _event(self, text: str, severity: str) -> None:
         self._actions.events.append((text, severity))
@@ -595,6 +658,7 @@ class FailsafeManager:
         r.history.append([now_us * 1e-6, None, r.detail])
         self.detections += 1
         self.wall_lost = True
+        self._at_rest = False
         self._on_detect(r)
         self._apply()
         return self._actions
@@ -608,6 +672,7 @@ class FailsafeManager:
         if not self.wall_lost:
             return self._actions
         self.wall_lost = False
+        self._at_rest = False  # the next step's loop finds out
         r.active, r.since_us, r.clear_since_us = False, None, None
         r.history[-1][1] = inputs.now_us * 1e-6
         self._event(f"failsafe cleared: CAN bus silent: frames again after {silent_s:.2f} s "
