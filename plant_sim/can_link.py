@@ -163,31 +163,19 @@ class PlantCodec:
             return self.frame_type(mc.frame_id, mc.is_extended, len(data), data)
         return can.Message(arbitration_id=mc.frame_id, is_extended_id=mc.is_extended, data=data)
 
-    def group_packer(self, codecs: list[MessageCodec], picks: list[list[int]]):
+    def group_packer(self, codecs: list[MessageCodec], picks: list[list[int]]) -> GroupPacker:
         """``pack(values) -> frames`` of several messages at once, message ``i``'s signal
         ``j`` from ``values[picks[i][j]]`` (``values`` a float64 array): the frames
         :meth:`frame` makes one message at a time (saturating, a NaN refused:
         PlantCanError), their payloads made by one compiled call (:func:`pack_fields`,
         over the DBC's :func:`~firmware.can.codegen.field_layout`)."""
-        layout = field_layout(codecs, picks)
-        fields, limits, names = layout.fields, layout.limits, layout.names
-        lengths = np.array([n for _, _, n in layout.frames], dtype=np.int64)
-        buf = np.zeros(8 * len(layout.frames), dtype=np.uint8)
         make = self.frame_type
         if make is None:
 
             def make(frame_id, is_extended, _dlc, data):
                 return can.Message(arbitration_id=frame_id, is_extended_id=is_extended, data=data)
 
-        frames, _ = compile_slot_frames(layout, make)
-
-        def packer(values):
-            nan = pack_fields(values, fields, limits, lengths, buf)
-            if nan >= 0:
-                raise PlantCanError(f"{names[nan]}: NaN cannot be encoded")
-            return frames(buf.tobytes())
-
-        return packer
+        return GroupPacker(field_layout(codecs, picks), make)
 
     def frames_unpacker(self, codecs: list[MessageCodec]):
         """``unpack_frames(frames) -> tuple | None``: the values of a run of frames of the
@@ -209,6 +197,35 @@ class PlantCodec:
             self.bad += 1
             return None
         return mc.name, dict(zip(mc.signals, mc.unpack(msg.data), strict=True))
+
+
+class GroupPacker:
+    """:meth:`PlantCodec.group_packer`'s packer: ``packer(values) -> frames``. Its tables
+    (``fields``, ``limits``, ``lengths``: :func:`pack_fields`' arguments) and buffer
+    ``buf`` are open to a compiled caller that packs into ``buf`` itself (the plant's
+    sensor frames, :mod:`plant_sim.sensor_frames`), then takes the frames with
+    :meth:`frames_packed`."""
+
+    def __init__(self, layout, make):
+        self.fields, self.limits, self.names = layout.fields, layout.limits, layout.names
+        self.lengths = np.array([n for _, _, n in layout.frames], dtype=np.int64)
+        self.buf = np.zeros(8 * len(layout.frames), dtype=np.uint8)
+        self._frames, _ = compile_slot_frames(layout, make)
+
+    def __call__(self, values):
+        return self.frames_packed(self.pack(values))
+
+    def pack(self, values) -> int:
+        """:func:`pack_fields` of ``values`` into ``buf``; its answer (the first NaN
+        signal, or -1)."""
+        return pack_fields(values, self.fields, self.limits, self.lengths, self.buf)
+
+    def frames_packed(self, nan: int) -> list:
+        """The frames of ``buf`` as :func:`pack_fields` (returning ``nan``) left it:
+        PlantCanError for the signal whose value was a NaN (``nan`` >= 0)."""
+        if nan >= 0:
+            raise PlantCanError(f"{self.names[nan]}: NaN cannot be encoded")
+        return self._frames(self.buf.tobytes())
 
 
 @jit

@@ -67,6 +67,7 @@ from .fault_injection import FIRMWARE_COMMANDS, Fault, FaultInjector
 from .float_text import reprs, truth_text
 from .integrator import rk4_step, rk4_steps
 from .scenario import Scenario, load_scenario
+from .sensor_frames import sensor_payloads
 from .sensors import FRAME_SIGNALS, N_VALUES, V_ENCODERS, V_TENSION, V_TENSION_TRUE, SensorSuite
 from .state import STATE_NAMES, TETHER_NAMES
 from .trim import trim_for_scenario
@@ -179,6 +180,17 @@ class HilPlant:
             plan = self._plans[key] = codec.group_packer(mcs, picks)
         return plan
 
+    def load_kernels(self, codec: PlantCodec) -> None:
+        """The period's compiled sensor frames (:func:`sensor_payloads`) loaded (or
+        compiled) now, not in the first period: called once on scratch copies, no noise
+        drawn, nothing of the plant's own touched."""
+        packer, s = self._plan(codec, False), self.sensors
+        scratch = [a.copy() for a in (s._loads, s._tension, s._length)]
+        sensor_payloads(self.x.copy(), self.ucmd.copy(), self.wind[0].copy(), self.prm.copy(),
+                        s._zeros, s._bias, s.slip.copy(), s.lu_zero, s.rev_per_metre,
+                        *scratch, self._period_values.copy(), packer.fields, packer.limits,
+                        packer.lengths, packer.buf.copy())  # fmt: skip
+
     @property
     def t(self) -> float:
         return self.k * self._period
@@ -208,9 +220,11 @@ class HilPlant:
             # The lean path: one compiled reading, then every frame of the period from one
             # compiled call, each frame's values picked by index from one array (a drive is
             # silent only under a fault injector, whose path is the general one below).
+            # A period without the anemometer reads the sensors and packs the frames in one
+            # call (plant_sim.sensor_frames), after the drives' values it packs.
             vals = self._period_values
-            self.sensors.values(self.x, self.ucmd, self.wind[step_idx], self._reading, slow)
-            self.tension_true = vals[V_TENSION_TRUE : V_TENSION_TRUE + 3].copy()
+            if slow:
+                self.sensors.values(self.x, self.ucmd, self.wind[step_idx], self._reading, slow)
             k = N_VALUES + 1  # after the 0 (the load cells' Status, the heartbeats' unused)
             for d in self.drives:
                 d.update(t)
@@ -225,7 +239,15 @@ class HilPlant:
                 vals[k], vals[k + 1] = tt.drive.error, tt.drive.state
                 k += 2
             vals[k], vals[k + 1] = int(round(t * 1e6)), self.k % (1 << 24)  # sync_frame's
-            return self._plan(codec, slow)(vals)
+            packer = self._plan(codec, slow)
+            if slow:
+                nan = packer.pack(vals)
+            else:
+                nan = sensor_payloads(self.x, self.ucmd, self.wind[step_idx],
+                                      *self.sensors.period_inputs(), vals, packer.fields,
+                                      packer.limits, packer.lengths, packer.buf)  # fmt: skip
+            self.tension_true = vals[V_TENSION_TRUE : V_TENSION_TRUE + 3].copy()
+            return packer.frames_packed(nan)
         reading = self.sensors.read(self.x, self.ucmd, self.wind[step_idx])
         self.last_reading = reading
         self.tension_true = reading["_tension_true"]
@@ -367,6 +389,7 @@ class PlantNode:
         self.plant = HilPlant(scenario, cmd_latency=cmd_latency)
         for slow in (False, True):  # the periods' packers made (and compiled) now, not in
             self.plant._plan(self.codec, slow)(self.plant._period_values)  # the first period
+        self.plant.load_kernels(self.codec)
         self.sc = scenario
         self._period, self._spp = scenario.control_period, scenario.steps_per_period
         self._flush_every = int(round(scenario.control_rate))

@@ -92,6 +92,14 @@ class SensorSuite:
         self._block_next = i + 1
         return self._block[i]
 
+    def period_inputs(self) -> tuple:
+        """:func:`sensor_values`' arguments after the state, the commands and the wind, up
+        to its ``out``: the parameters, the period's noise (drawn now: one period's
+        draw), the biases, the slip, the encoders' zero, the gearing and the loads'
+        scratch arrays (a compiled caller's too, :mod:`plant_sim.sensor_frames`)."""
+        return (self.prm, self._draws(), self._bias, self.slip, self.lu_zero,
+                self.rev_per_metre, self._loads, self._tension, self._length)  # fmt: skip
+
     def values(
         self, x: np.ndarray, ucmd: np.ndarray, wind: np.ndarray, out=None, anemometer=True
     ) -> np.ndarray:
@@ -103,10 +111,7 @@ class SensorSuite:
         without its frame: its noise is drawn all the same, nothing else reads them).
         """
         v = self._values if out is None else out
-        sensor_values(
-            x, ucmd, wind, self.prm, self._draws(), self._bias, self.slip, self.lu_zero,
-            self.rev_per_metre, self._loads, self._tension, self._length, v,
-        )  # fmt: skip
+        sensor_values(x, ucmd, wind, *self.period_inputs(), v)
         if not anemometer:
             return v
         speed = math.hypot(v[V_WIND_NED], v[V_WIND_NED + 1]) + v[V_WIND_NOISE]
