@@ -324,7 +324,15 @@ class FailsafeManager:
                 R(f"tether {i + 1} slip", "warn", 0.0, self._slip(i), winch=i),
             ]
         rules += [
-            R("wind beyond envelope", "descend", 0.0, self._wind_high, consequence_of_bus=False),
+            # FS_WIND_S: a gust of a 25 m/s mean takes the 5 s mean over FS_WIND_MAX for a
+            # few seconds, a storm for as long as it lasts (default 0: at once).
+            R(
+                "wind beyond envelope",
+                "descend",
+                "FS_WIND_S",
+                self._wind_high,
+                consequence_of_bus=False,
+            ),
             R("anemometer lost", "warn", 0.0, self._anemometer_lost),
             R("CAN bus degraded", "hold", 0.0, self._bus_degraded),
             R("CAN duplicates", "warn", 0.0, self._bus_duplicates),

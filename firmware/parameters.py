@@ -163,6 +163,7 @@ def _base_definitions() -> list[ParamDef]:
         d("FS_REF_TC", 20.0, 1.0, 600.0, "s", "kinematic references' correction time constant"),
         d("FS_WIND_HYS", 2.0, 0.0, 20.0, "m/s", "wind below FS_WIND_MAX by this: recovered"),
         d("FS_WIND_TC", 5.0, 0.1, 60.0, "s", "wind failsafe's low-pass time constant"),
+        d("FS_WIND_S", 0.0, 0.0, 60.0, "s", "mean wind over FS_WIND_MAX this long: descend"),
         d(
             "FS_RESTART_ARM",
             0,

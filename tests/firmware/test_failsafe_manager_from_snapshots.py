@@ -171,6 +171,35 @@ def test_the_stored_30_s_wind_mean_rides_out_a_gust_and_descends_on_the_mean():
     assert 32.9 <= (t_det - t0) * 1e-6 <= 33.1  # the rule has no persistence time
 
 
+def test_wind_persistence_fs_wind_s_rides_out_a_short_gust():
+    """FS_WIND_S: the 5 s mean over FS_WIND_MAX for this long before the descent. By hand,
+    at 20 Hz (a = 0.05 / 5 = 0.01 a period), from a 25 m/s mean to 30 m/s: the mean is
+    30 - 5 x 0.99^k after k periods, over 27 m/s from k = 51 (0.99^51 = 0.5995 < 0.6), so
+    at 2.55 s; with FS_WIND_S 4, 80 periods later, at 6.55 s. A 3 s gust takes the mean to
+    30 - 5 x 0.99^60 = 27.26 m/s and back under 27 after 13 periods of 25 m/s (2.26 x
+    0.99^13 = 1.98 < 2): over it for 1.1 s, a descent with FS_WIND_S 0 and none with 4.
+    The stored layer's 4 s keeps the fault table's storm within its 125 s (123.25 s)."""
+    from pathlib import Path
+
+    from firmware.parameters import read_parm
+
+    layer = Path(__file__).resolve().parents[2] / "tools/experiments/results/turbulence"
+    assert read_parm(layer / "wind_persist4.parm") == {"FS_WIND_S": 4.0}
+    assert ParamStore()["FS_WIND_S"] == 0.0  # the default: at once, as before
+    for persist, t_want, gust_descends in ((0.0, 2.55, True), (4.0, 6.55, False)):
+        r = Run(FS_WIND_S=persist)
+        r.run(1.0, wind_raw=25.0)
+        t0 = r.now_us
+        r.run(20.0, wind_raw=30.0)
+        ((t_det, _, _),) = r.said("failsafe: wind beyond envelope")
+        assert (t_det - t0) * 1e-6 == pytest.approx(t_want, abs=1e-9)
+        g = Run(FS_WIND_S=persist)
+        g.run(1.0, wind_raw=25.0)
+        g.run(3.0, wind_raw=30.0)
+        g.run(10.0, wind_raw=25.0)
+        assert bool(g.said("failsafe: wind beyond envelope")) is gust_descends
+
+
 def test_lost_gnss_is_the_estimators_fallback():
     r = Run()
     r.run(1.0)
