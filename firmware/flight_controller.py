@@ -913,7 +913,12 @@ class FlightController:
         0: untouched), the controller told what is sent (its anti-windup sees it)."""
         if not self.p["TG_ENABLE"]:
             return u
-        sent = self.governor.step(u, self.tensions, self.commands, self.wind_f)
+        planned = None
+        if self.p["TG_PLAN"] and self.ctl._ref_feedforward and any(self.setpoint_rate):
+            # The ramp's own pay-out (the reference feed-forward's Kv dr/dt): a climb the
+            # operator asked for is not held to the tension margin, the gusts' share is.
+            planned = self.ctl.Kv @ np.asarray(self.setpoint_rate, dtype=self.ctl.dtype)
+        sent = self.governor.step(u, self.tensions, self.commands, self.wind_f, planned)
         if self.p["TG_HANDBACK"]:
             hand_back(self.ctl, u, sent)
         return sent

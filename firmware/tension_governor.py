@@ -39,6 +39,18 @@ the cap is negative: the line is reeled in at g (T_floor - T), at most ``v_in``.
 is approached at its own rate ``r`` (TG_ACC), so a tension spike does not make the
 command jump.
 
+With TG_PLAN 1 the cap is raised by the positive part of the pay-out p the operator's
+set-point ramp plans (the reference feed-forward's Kv dr/dt, zero when nothing ramps)::
+
+    cap    = max(g (T_f - T_floor), -v_in) + max(p, 0)
+
+Why: at TG_FRAC 0.8 the margin is a fifth of the line's tension, so the cap of a 600 N
+line (8 m/s) is 0.12 m/s and of a 1.7 kN aft line (25 m/s) 0.34 m/s, under the 0.5 m/s of
+a commanded climb; held there, the climb settled in 72 s (8 m/s) and overshot by 60 %
+(25 m/s) in ``lta hil``, where the law without the governor settles in 35-37 s. The plan is
+the trim path's own motion, known in advance; the gusts' share of the command is still
+held to the margin.
+
 The share may be scheduled on the firmware's mean wind V (the anemometer low-passed, the
 wind its gain schedule and its pitch ceiling use), as the pitch ceiling is (``ENV_PITCH_HW``,
 ``ENV_HW_FROM``, ``ENV_HW_FULL``)::
@@ -93,6 +105,8 @@ PARAMETERS = (
     ("TG_AFT_PAIR", 0, 0, 1, "", "1: the two aft lines get the same correction (no roll)",
      True),
     ("TG_HANDBACK", 1, 0, 1, "", "1: the controller's integral is told what was sent", True),
+    ("TG_PLAN", 0, 0, 1, "",
+     "1: the set-point ramp's planned pay-out is let through above the tension cap", True),
 )  # fmt: skip
 
 
@@ -211,7 +225,7 @@ class TensionGovernor:
         self.cap = np.full(self.n, np.inf, dtype=self.dtype)
         self.active = np.zeros(self.n, dtype=bool)
 
-    def step(self, u_ctl, tensions, u_prev, wind: float | None = None) -> np.ndarray:
+    def step(self, u_ctl, tensions, u_prev, wind: float | None = None, planned=None) -> np.ndarray:
         """One control period: the governed line speed commands (n,), m/s, in ``dtype``.
 
         Parameters
@@ -225,6 +239,11 @@ class TensionGovernor:
         wind : float or None, optional
             The mean wind, m/s, for the floor share's schedule (None: no reading; ignored
             without a schedule).
+        planned : (n,) array_like or None, optional
+            The pay-out the operator's set-point ramp plans on each line, m/s (TG_PLAN 1:
+            the reference feed-forward's Kv dr/dt); its positive part raises the cap, so
+            a commanded climb is flown at the ramp's rate and only the rest of the
+            command is held to the tension margin. None (or zero): the cap as above.
         """
         dt_ = self.dtype
         if self.frac_hw is not None and wind != self._frac_wind:
@@ -243,6 +262,8 @@ class TensionGovernor:
         floor = np.maximum(self.tension_min, self.floor_frac * np.where(np.isnan(tm), 0, tm))
         self.floor = floor
         cap = np.maximum(self.gain * (tf - floor), -self.reel_in_max)
+        if planned is not None:
+            cap = cap + np.maximum(np.asarray(planned, dtype=dt_).reshape(self.n), dt_.type(0))
         cap = np.where(np.isnan(cap), dt_.type(np.inf), cap)
         self.cap = cap
         active = u > cap

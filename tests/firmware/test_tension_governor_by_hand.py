@@ -372,3 +372,30 @@ def test_the_halved_reel_in_layer():
         assert g.floor[0] == pytest.approx(0.8 * 5000.0, rel=0.02)
         speeds.append(float(u[0]))
     assert speeds == pytest.approx([-0.5, -0.25], abs=1e-6)
+
+
+def test_planned_payout_raises_the_cap_by_hand():
+    """TG_PLAN: the cap raised by the positive part of the ramp's planned pay-out. Lines at
+    600 N under their own 600 N mean at TG_FRAC 0.8: floor 480 N, cap 1 (m/s)/kN x 0.12 kN
+    = 0.12 m/s. The law asks 0.5 m/s on each; a plan of 0.4 m/s on the fore line lifts its
+    cap to 0.52 (the command goes untouched), a planned reel-in (-0.3) lifts nothing, and a
+    plan of zero or none is the cap alone, bit for bit."""
+    sent = {}
+    for name, planned in (("none", None), ("zero", [0.0] * 3), ("plan", [0.4, -0.3, 0.0])):
+        g = gov(tension_min=100.0, floor_frac=0.8)
+        g.step([0.0] * 3, [600.0] * 3, [0.12] * 3)  # the filters start at 600 N
+        sent[name] = g.step([0.5] * 3, [600.0] * 3, [0.12] * 3, planned=planned)
+        assert g.floor == pytest.approx([480.0] * 3)
+    assert sent["none"].tolist() == pytest.approx([0.12] * 3, abs=1e-6)
+    assert np.array_equal(sent["zero"], sent["none"])
+    assert sent["plan"].tolist() == pytest.approx([0.5, 0.12, 0.12], abs=1e-6)
+
+
+def test_the_plan_layer_loads_off_by_default():
+    from pathlib import Path
+
+    layers = Path(__file__).resolve().parents[2] / "tools/experiments/results/turbulence"
+    p = ParamStore()
+    assert p["TG_PLAN"] == 0
+    p.load_parm(layers / "tg_plan.parm")
+    assert p["TG_PLAN"] == 1
