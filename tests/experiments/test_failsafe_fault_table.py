@@ -61,7 +61,8 @@ def test_fault_detected_acted_on_and_recovered(case, gains, tmp_path):
 
 
 #: The issue-15 controller: the split LQ servo's schedule and the minimum-tension governor
-#: (the layers ``make soak`` flies), over the designed gains.
+#: (``tg_on.parm``, the layers ``make soak`` flew before the stall guard's), over the designed
+#: gains.
 SPLIT_WITH_GOVERNOR = (
     REPO / "tools/design/results/compare/gains/lqi-split.parm",
     REPO / "tools/experiments/results/turbulence/tg_on.parm",
