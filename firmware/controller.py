@@ -264,8 +264,13 @@ class MultivariablePI:
                 r = np.asarray(setpoint, dtype=self.dtype).reshape(self.n_y)
                 ff = ff + self.Ka @ (r - self.C @ self.x0)
             if setpoint_rate is not None:
-                ff = ff + self.Kv @ np.asarray(setpoint_rate, dtype=self.dtype).reshape(self.n_y)
+                ff = ff + self.ramp_feedforward(setpoint_rate)
         return ff, self._feedforward or self._ref_feedforward
+
+    def ramp_feedforward(self, setpoint_rate) -> np.ndarray:
+        """The reference feed-forward's ramp term Kv dr/dt (3,), m/s in ``dtype``: the line
+        rates that move the trim at the set-points' ramp rates (zero without the gains)."""
+        return self.Kv @ np.asarray(setpoint_rate, dtype=self.dtype).reshape(self.n_y)
 
     def preload_integral(self, x_est, setpoint, command) -> None:
         """Bumpless start: preload the integral (least squares through pinv(Ki)) so that

@@ -917,7 +917,7 @@ class FlightController:
         if self.p["TG_PLAN"] and self.ctl._ref_feedforward and any(self.setpoint_rate):
             # The ramp's own pay-out (the reference feed-forward's Kv dr/dt): a climb the
             # operator asked for is not held to the tension margin, the gusts' share is.
-            planned = self.ctl.Kv @ np.asarray(self.setpoint_rate, dtype=self.ctl.dtype)
+            planned = self.ctl.ramp_feedforward(self.setpoint_rate)
         sent = self.governor.step(u, self.tensions, self.commands, self.wind_f, planned)
         if self.p["TG_HANDBACK"]:
             hand_back(self.ctl, u, sent)
