@@ -60,13 +60,15 @@ def test_fault_detected_acted_on_and_recovered(case, gains, tmp_path):
     _check_row(case, run_case(case, gains, tmp_path), gains, tmp_path)
 
 
-#: The issue-15 controller: the split LQ servo's schedule and the minimum-tension governor
-#: (``tg_on.parm``, the layers ``make soak`` flew before the stall guard's), over the designed
-#: gains.
+#: The issue-15 controller as the turbulence envelope keeps it (``tools/README.md``): the
+#: split LQ servo's schedule under the governor with its planned pay-out, the anemometer fed
+#: forward, the high-wind pitch ceiling and the stall guard, over the designed gains.
+_LAYERS = REPO / "tools/experiments/results/turbulence"
 SPLIT_WITH_GOVERNOR = (
     REPO / "tools/design/results/compare/gains/lqi-split.parm",
-    REPO / "tools/experiments/results/turbulence/tg_on.parm",
-)
+    *(_LAYERS / f"{name}.parm"
+      for name in ("tg_frac08", "wind_ff", "ceiling_hw7", "stall_guard", "tg_plan")),
+)  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -78,7 +80,8 @@ def test_rows_the_baseline_misses_flown_by_the_split_design_with_the_governor(
     """The rows the paper's design does not fly within the table's bounds on the gust-true
     plant (marked above) pass with the issue-15 controller: every check of the table."""
     params = {**gains, **read_layers(list(SPLIT_WITH_GOVERNOR), require=False)}
-    assert params["TG_ENABLE"] == 1 and params != gains  # the layers are in force
+    # the layers are in force
+    assert params["TG_ENABLE"] == 1 and params["TG_PLAN"] == 1 and params["SG_PITCH"] > 0
     _check_row(case, run_case(case, params, tmp_path), params, tmp_path)
 
 
