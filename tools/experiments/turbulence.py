@@ -133,6 +133,24 @@ def _fly_job(job: tuple) -> dict:
     return fly_one(*job)
 
 
+def _exit_with_parent(parent_pid: int, poll_s: float = 1.0) -> None:
+    """Pool worker initializer: the worker exits once the sweep that started it is gone.
+
+    Why: a sweep killed from outside (SIGKILL, ``pkill``) cannot shut its pool down, and its
+    spawned workers would fly the flights already queued to them for many minutes, on the
+    cores the next run needs. A worker whose parent has died is re-parented, so its parent
+    id changes."""
+    import os
+    import threading
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(3)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def run_sweep(winds, scale: float, minutes: float, seed: int, out_dir: Path,
               gains: str | None = None, progress=None, *, seeds=None, layers=(),
               workers: int = 1, pitch: float = SETPOINT[1],
@@ -173,9 +191,12 @@ def run_sweep(winds, scale: float, minutes: float, seed: int, out_dir: Path,
     else:
         import concurrent.futures as cf
         import multiprocessing as mp
+        import os
 
         # spawn: a clean interpreter per worker (no forked locks or open logs)
-        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                                    initializer=_exit_with_parent,
+                                    initargs=(os.getpid(),)) as pool:  # fmt: skip
             futures = {pool.submit(_fly_job, job): i for i, job in enumerate(jobs)}
             for k, fut in enumerate(cf.as_completed(futures), 1):
                 i = futures[fut]
