@@ -219,8 +219,13 @@ class Estimator:
     def on_turntable(self, t_us, pos_rev, vel_rps):
         """The turntable encoder: the base's turn from encoder zero (rad, clockwise)."""
         if self._accept_turntable(pos_rev, vel_rps):
-            self.base_turn = 2.0 * math.pi * pos_rev / self.p["TT_GEAR"]
+            self.base_turn = self.turn_of(pos_rev)
             self.last_turntable_us = t_us
+
+    def turn_of(self, pos_rev: float) -> float:
+        """The base's turn from encoder zero (rad, clockwise) at the turntable motor's
+        ``pos_rev`` (rev)."""
+        return 2.0 * math.pi * pos_rev / self.p["TT_GEAR"]
 
     def _accept_turntable(self, *values) -> bool:
         # Not one of SOURCES: a rig without a turntable is ready all the same.

@@ -622,6 +622,13 @@ class FailsafeManager:
         """Every control tick, before the new commands: the drive model (the first-order
         lag WNCH_TAU of the line speed behind its command) follows the commands sent, and
         the leaky integral of model minus measured speed is the line's tracking error."""
+        self.track_lines(inputs.armed, inputs.drive_state, inputs.encoder_age_s,
+                         inputs.line_speed, inputs.line_speed_sent, dt)  # fmt: skip
+
+    def track_lines(self, armed, drive_state, ages, speeds, sent, dt: float) -> None:
+        """:meth:`track_drives` of the snapshot's fields (``armed``, ``drive_state``,
+        ``encoder_age_s``, ``line_speed``, ``line_speed_sent``) without the snapshot: the
+        flight controller's path every control tick."""
         p = self.p
         version = getattr(p, "version", None)
         key = (version, dt)
@@ -632,9 +639,8 @@ class FailsafeManager:
             self._track_key = key
         leak, lag, tmo = self._track_consts
         track, v_model, idle = self.track, self.v_model, self.idle_winches
-        armed_unlocked = inputs.armed and not self.lock
-        ages, speeds, sent = inputs.encoder_age_s, inputs.line_speed, inputs.line_speed_sent
-        for i, state in enumerate(inputs.drive_state):
+        armed_unlocked = armed and not self.lock
+        for i, state in enumerate(drive_state):
             measured = speeds[i]
             live = armed_unlocked and state == AXIS_STATE_CLOSED_LOOP_CONTROL and i not in idle
             if live and ages[i] <= tmo:

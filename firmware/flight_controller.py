@@ -43,7 +43,6 @@ from .controller import MultivariablePI, lowpass_coefficient, wind_feedforward_g
 from .estimator import CONSTS_SIZE, Estimator
 from .failsafe import (
     FREEZE_CHECKED,
-    DriveTrackInputs,
     FailsafeActions,
     FailsafeInputs,
     FailsafeManager,
@@ -278,6 +277,7 @@ class FlightController:
         self._input_vel = [self.codec.compiled[f"Winch{n}_Set_Input_Vel"] for n in (1, 2, 3)]
         self._input_vel_frames = self.codec.group_frames(self._input_vel)
         self._ramp_key = self._ceiling_key = None  # _ramp_rates', _pitch_ceiling's caches
+        self._steady_key = None  # _steady_parameters' cache
         self._shaping_scheduled = False  # CTL_*_HW set: _ramp_rates follows the wind
         self._tt_input_vel = self.codec.compiled[turntable_message("Set_Input_Vel")]
         self._load_kernels()
@@ -437,8 +437,9 @@ class FlightController:
         compiled steady run (:mod:`firmware.frame_kernel`): message name -> (per signal:
         (index into the estimator's ``_inputs`` or -1, the factor of the handler's
         argument, index into ``tensions`` or -1), the handler's other statements as
-        source over ``est``, ``est_last`` (``est.last``) and the frame's time ``t``).
-        Each is its handler's effect, bit for bit
+        source over ``est``, ``est_last`` (``est.last``), the frame's time ``t`` and its
+        values ``{0}``, ``{1}``, ... (``str.format`` fields)). Each is its handler's
+        effect, bit for bit
         (``tests/firmware/test_steady_run_matches_the_frame_path.py``)."""
         ix, d2r = Estimator.input_index, math.pi / 180.0
         stores = {
@@ -450,6 +451,12 @@ class FlightController:
                               ["est_last['gnss_pos'] = t"]),
             "GNSS_Velocity": ([(ix("v_ned", j), 1.0, -1) for j in range(3)],
                               ["est_last['gnss_vel'] = t"]),
+            "GNSS_Altitude": ([(-1, 1.0, -1)] * 2,
+                              ["est_last['alt'] = t", "est.alt_meas = {0}", "est.alt_vz = {1}"]),
+            turntable_message("Get_Encoder_Estimates"): (
+                [(-1, 1.0, -1)] * 2,
+                ["est.base_turn = est.turn_of({0})", "est.last_turntable_us = t"],
+            ),
         }  # fmt: skip
         for i in range(3):
             n = i + 1
@@ -588,7 +595,7 @@ class FlightController:
                     body.append(f"why[{source!r}] = 'silent'")
             body += self.fs.vehicle_frame_hook_source(name, "fs")
             if name in stores:
-                body += stores[name][1]
+                body += [line.format(*values) for line in stores[name][1]]
             elif (handler := self._handlers.get(name)) is not None:
                 scope[f"handler{i}"], scope["d2r"] = handler[0], math.pi / 180.0
                 body.append(f"v{i} = ({', '.join(values)},)")
@@ -784,7 +791,7 @@ class FlightController:
                 self._send_commands()
             return
         self.x_est = self.est.update(now_us, self.dt)
-        self.fs.track_drives(self._drive_track_inputs(now_us), self.dt)
+        self.fs.track_lines(*self._drive_track_values(now_us), self.dt)
         if self.autostart and not self.armed and self.est.ready():
             if self.arm() is None:
                 self.set_mode(TRACK)
@@ -862,8 +869,7 @@ class FlightController:
             self.armed and (mode == HOLD or mode == TRACK) and self.setpoint is not None
             and self.target is not None and not (self.resumed and not self.resume_reported)
             and not (fs.enabled and (fs.lock or fs.relieve)) and est.base_turn == 0.0
-            and p["WNCH_SPD_LW"] < 0.0 and not p["CTL_WIND_FF"] > 0 and not p["TG_ENABLE"]
-            and p["SG_PITCH"] < 0.0 and ctl.n_y == 3
+            and self._steady_parameters() and ctl.n_y == 3
             and not (ctl._feedforward or ctl._ref_feedforward)
         ):  # fmt: skip
             return False
@@ -874,7 +880,7 @@ class FlightController:
         if args is None:
             return False
         dt = self.dt
-        fs.track_drives(self._drive_track_inputs(now_us), dt)
+        fs.track_lines(*self._drive_track_values(now_us), dt)
         target = self._pitch_limited(fs.target(self.target))
         sp, sp_rate = self.setpoint, self.setpoint_rate
         commands = np.empty(3)
@@ -898,6 +904,21 @@ class FlightController:
         ctl.integrating = float(alpha)
         self.commands = commands
         return True
+
+    def _steady_parameters(self) -> bool:
+        """The parameters' part of :meth:`_steady_control`'s test: neither the
+        wind-scheduled speed limit, the wind feed-forward, the governor nor the stall guard
+        in use. Made again when a parameter has changed (``ParamStore.version``; every call
+        for parameters without one), as :meth:`_ramp_rates`."""
+        p = self.p
+        version = getattr(p, "version", None)
+        if version is None or version != self._steady_key:
+            self._steady_params = (
+                p["WNCH_SPD_LW"] < 0.0 and not p["CTL_WIND_FF"] > 0 and not p["TG_ENABLE"]
+                and p["SG_PITCH"] < 0.0
+            )  # fmt: skip
+            self._steady_key = version
+        return self._steady_params
 
     def _stall_guarded(self, u):
         """The law's commands through the stall guard (``firmware/stall_guard.py``), its
@@ -1067,7 +1088,8 @@ class FlightController:
             v0, v1, v2 = (0.0 if 0 in idle else v0, 0.0 if 1 in idle else v1,
                           0.0 if 2 in idle else v2)  # fmt: skip
         sent = self._sent = (v0, v1, v2)  # as the drive-tracking inputs take them
-        self.line_speed_sent[:] = sent
+        lss = self.line_speed_sent  # item by item: a third of a slice's time from a tuple
+        lss[0], lss[1], lss[2] = sent
         # the three Set_Input_Vel frames (Input_Vel, Input_Torque_FF) in one generated call
         frames = self._input_vel_frames([v0 / mpr, 0.0, v1 / mpr, 0.0, v2 / mpr, 0.0])
         send_all = getattr(self.bus, "send_all", None)  # a bus that sends several at once
@@ -1199,15 +1221,17 @@ class FlightController:
             setpoint=None if self.setpoint is None else tuple(self.setpoint),
         )
 
-    def _drive_track_inputs(self, now_us: int) -> DriveTrackInputs:
-        """What the failsafes' drive-tracking monitor reads each control tick."""
+    def _drive_track_values(self, now_us: int) -> tuple:
+        """What the failsafes' drive-tracking monitor reads each control tick: the fields of
+        a :class:`~firmware.failsafe.DriveTrackInputs` but its time (armed, drive_state,
+        encoder_age_s, line_speed, line_speed_sent), as
+        :meth:`~firmware.failsafe.FailsafeManager.track_lines` takes them (no snapshot
+        made)."""
         est, mpr = self.est, self.metres_per_rev
         v0, v1, v2 = est.enc_vel.tolist()  # Python floats: the same products
         d0, d1, d2 = self.drives
-        return DriveTrackInputs.of(  # positional: now_us, armed, drive_state, encoder_age_s,
-            now_us, self.armed, (d0.state, d1.state, d2.state),  # line_speed, line_speed_sent
-            est.encoder_ages(now_us), (v0 * mpr, v1 * mpr, v2 * mpr), self._sent,
-        )  # fmt: skip
+        return (self.armed, (d0.state, d1.state, d2.state), est.encoder_ages(now_us),
+                (v0 * mpr, v1 * mpr, v2 * mpr), self._sent)  # fmt: skip
 
     def _apply_failsafe(self, actions: FailsafeActions) -> None:
         """Apply what a failsafe step decided (events, target, estimator fallbacks, the
