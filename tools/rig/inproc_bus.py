@@ -4,7 +4,7 @@ python-can's ``virtual`` interface deep-copies every frame for every receiver an
 over through a thread-safe queue; in one thread that is a third of the closed loop's cost.
 :class:`InProcessBus` is a ``can.BusABC`` like any other (the firmware and the plant cannot
 tell it from ``virtual``: same ``send``/``recv``, frames in send order, a client never
-receives its own) but passes each frame by reference into a plain deque per receiver.
+receives its own) but passes each frame by reference into a plain list per receiver.
 Receivers must not mutate a received frame (nothing in this project does: decoding only
 reads it). ``recv`` never waits: with one thread, nothing could arrive while it did.
 
@@ -19,7 +19,6 @@ every transport between processes (the hubs, SocketCAN) is python-can's, with it
 
 from __future__ import annotations
 
-import collections
 import time
 
 import can
@@ -77,7 +76,9 @@ class InProcessBus(can.BusABC):
     def __init__(self, channel: str, **kwargs):
         self.channel_info = f"in-process channel {channel!r}"
         self._channel = channel
-        self._queue: collections.deque = collections.deque()
+        # the frames queued for this client, in order: a list, handed over whole by
+        # drain() (a new one takes its place), popped from the front by recv()
+        self._queue: list = []
         self._peers = self._channels.setdefault(channel, [])
         self._peers.append(self)
         super().__init__(channel=channel, **kwargs)
@@ -105,9 +106,8 @@ class InProcessBus(can.BusABC):
         calls would return them; without filters: the in-process loop's bus has none)."""
         if self._filters:
             raise RuntimeError("drain() takes no receive filters; use recv()")
-        q = self._queue
-        out = list(q)
-        q.clear()
+        out = self._queue
+        self._queue = []  # the queue itself handed over: no copy
         return out
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
@@ -115,11 +115,13 @@ class InProcessBus(can.BusABC):
         filters are set: this is the in-process loop's per-frame path)."""
         if self._filters:
             return super().recv(timeout)
-        return self._queue.popleft() if self._queue else None
+        q = self._queue
+        return q.pop(0) if q else None
 
     def _recv_internal(self, timeout: float | None):
-        if self._queue:
-            return self._queue.popleft(), False
+        q = self._queue
+        if q:
+            return q.pop(0), False
         return None, False
 
     def shutdown(self) -> None:
