@@ -209,13 +209,12 @@ class HilPlant:
 
     def frames(self, codec: PlantCodec) -> list:
         """Everything the hardware puts on the bus at the start of period k (sync last)."""
-        t = self.t
+        t = self.k * self._period  # self.t
         inj = self.injector
         if inj is not None:
             inj.begin_period(self)
         step_idx = self.k * self._spp
         slow = self.k % self._slow_every == 0
-        names = SLOW_SENSOR_FRAMES if slow else SENSOR_FRAMES
         if inj is None:
             # The lean path: one compiled reading, then every frame of the period from one
             # compiled call, each frame's values picked by index from one array (a drive is
@@ -248,6 +247,7 @@ class HilPlant:
                                       packer.limits, packer.lengths, packer.buf)  # fmt: skip
             self.tension_true = vals[V_TENSION_TRUE : V_TENSION_TRUE + 3].copy()
             return packer.frames_packed(nan)
+        names = SLOW_SENSOR_FRAMES if slow else SENSOR_FRAMES
         reading = self.sensors.read(self.x, self.ucmd, self.wind[step_idx])
         self.last_reading = reading
         self.tension_true = reading["_tension_true"]
@@ -295,10 +295,11 @@ class HilPlant:
         elif cmd == "Clear_Errors":
             d.clear_errors()
 
-    def _turn_base(self) -> None:
-        """Advance the turntable one period; a turned base moves the winches with it."""
+    def _turn_base(self, t: float) -> None:
+        """Advance the turntable one period from ``t`` (s, the period's start); a turned
+        base moves the winches with it."""
         tt = self.turntable
-        tt.step(self.t, self._period)
+        tt.step(t, self._period)
         if tt.heading != self._heading_applied:  # a base at rest leaves prm untouched
             self.prm[vp.P_BASE_HEADING] = tt.heading
             self.prm[vp.P_WINCH_NED : vp.P_WINCH_NED + 9] = vp.winch_points_ned(
@@ -334,11 +335,11 @@ class HilPlant:
 
     def advance(self) -> np.ndarray:
         """Apply due commands, integrate one control period; returns the tensions."""
-        t = self.t
+        t = self.k * self._period  # self.t
         while self.pending and self.pending[0][0] <= self.k:
             _, node, rps = self.pending.popleft()
             self.drives[node - 1].set_input_vel(rps, t)
-        self._turn_base()
+        self._turn_base(t)
         slip = None
         for i, d in enumerate(self.drives):
             self.ucmd[i] = d.update(t) / self.rev_per_metre

@@ -68,6 +68,8 @@ class Turntable:
     def step(self, t_s: float, dt: float) -> None:
         """Advance the drive's watchdog to ``t_s`` and the ring by one period ``dt`` (s)."""
         rps = self.drive.update(t_s)
+        if rps == 0.0 and self.rate == 0.0:
+            return  # at rest and asked for none: the steps below would add 0 to each
         want = min(self.rate_max, max(-self.rate_max, rps / self.gear * 2.0 * math.pi))
         dv = self.accel_max * dt
         self.rate += min(dv, max(-dv, want - self.rate))
