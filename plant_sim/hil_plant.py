@@ -300,6 +300,8 @@ class HilPlant:
         base moves the winches with it."""
         tt = self.turntable
         tt.step(t, self._period)
+        if tt.rate == 0.0:
+            return  # the ring did not turn this period: its heading is the one applied
         if tt.heading != self._heading_applied:  # a base at rest leaves prm untouched
             self.prm[vp.P_BASE_HEADING] = tt.heading
             self.prm[vp.P_WINCH_NED : vp.P_WINCH_NED + 9] = vp.winch_points_ned(
