@@ -95,6 +95,24 @@ def turntable_node(path: str | None = None) -> int:
     return db.get_message_by_name("Turntable_Heartbeat").frame_id >> 5
 
 
+def _load_database(path: Path):
+    return cantools.database.load_file(str(path))
+
+
+@functools.cache
+def _default_database():
+    """The default DBC, parsed once a process (as the firmware's ``_default_database``):
+    nothing changes a loaded database, and a flight's codec is made without the parse."""
+    return _load_database(DEFAULT_DBC)
+
+
+@functools.cache
+def _default_compiled():
+    """The default DBC compiled, once a process (its codecs are frozen: every
+    :class:`PlantCodec` of it shares them)."""
+    return compile_database(_default_database())
+
+
 class PlantCodec:
     """Encode and decode the DBC's frames (the codecs compiled from the DBC at load by
     :mod:`firmware.can.codegen`, byte for byte cantools'; saturating ranges)."""
@@ -104,17 +122,19 @@ class PlantCodec:
         # The frames built: can.Message, or a transport's own light frame type taking
         # (arbitration_id, is_extended_id, dlc, data) (the in-process bus's).
         self.frame_type = frame_type
+        default = path == DEFAULT_DBC
         try:
-            self.db = cantools.database.load_file(str(path))
+            self.db = _default_database() if default else _load_database(path)
         except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
             raise PlantCanError(f"{path}: cannot load the CAN database ({exc})") from None
         try:
-            compiled = compile_database(self.db)
+            compiled = _default_compiled() if default else compile_database(self.db)
         except CodegenError as exc:
             raise PlantCanError(f"{path}: cannot compile the CAN database ({exc})") from None
         self.by_name = {m.name: m for m in self.db.messages}
         self.by_id = {m.frame_id: m for m in self.db.messages}
-        self.compiled = compiled.by_name
+        # this codec's own table (the codecs in it may be shared: they are frozen)
+        self.compiled = dict(compiled.by_name)
         self._by_id = {c.frame_id: c for c in compiled.by_id.values()}
         self.unknown = 0
         self.bad = 0

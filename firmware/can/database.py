@@ -111,6 +111,13 @@ def _default_database() -> Database:
     return load_database()
 
 
+@functools.cache
+def _default_compiled():
+    """The default database compiled, once a process (its codecs are frozen: every
+    :class:`CanCodec` of it shares them)."""
+    return compile_database(_default_database())
+
+
 def odrive_arbitration_id(node: int, cmd_id: int) -> int:
     """The 11-bit id of an ODrive CAN Simple frame: ``node_id << 5 | cmd_id``.
 
@@ -303,17 +310,19 @@ class CanCodec:
         # The frames built: can.Message, or a transport's own light frame type taking
         # (arbitration_id, is_extended_id, dlc, data) (the in-process bus's).
         self._frame_type = frame_type
-        if db is None:
+        default = db is None
+        if default:
             db = _default_database()
         elif not isinstance(db, Database):
             db = load_database(db)
         self.db: Database = db
         try:
-            compiled = compile_database(db)
+            compiled = _default_compiled() if default else compile_database(db)
         except CodegenError as exc:
             raise CanDatabaseError(f"the CAN database cannot be compiled: {exc}") from None
-        self.compiled: dict[str, MessageCodec] = compiled.by_name
-        self._by_id = compiled.by_id
+        # the tables this codec's own (the codecs in them may be shared: they are frozen)
+        self.compiled: dict[str, MessageCodec] = dict(compiled.by_name)
+        self._by_id = dict(compiled.by_id)
         self._limits: dict[str, dict[str, tuple[float, float, str, frozenset[str]]]] = {}
 
     @property
