@@ -209,7 +209,7 @@ class HilPlant:
 
     def frames(self, codec: PlantCodec) -> list:
         """Everything the hardware puts on the bus at the start of period k (sync last)."""
-        t = self.k * self._period  # self.t
+        t = self.k * self._period  # self.t without the property call (twice a period)
         inj = self.injector
         if inj is not None:
             inj.begin_period(self)
@@ -337,7 +337,7 @@ class HilPlant:
 
     def advance(self) -> np.ndarray:
         """Apply due commands, integrate one control period; returns the tensions."""
-        t = self.k * self._period  # self.t
+        t = self.k * self._period  # self.t without the property call (twice a period)
         while self.pending and self.pending[0][0] <= self.k:
             _, node, rps = self.pending.popleft()
             self.drives[node - 1].set_input_vel(rps, t)
