@@ -9,13 +9,14 @@ SOAK_OUT ?= out/soak
 SOAK_SEEDS ?= 1 2 3
 SOAK_HOURS ?= 6
 # The lockstep soaks' options: issue 15's, Dryden scale 1 with the split LQ servo under the
-# envelope's layers (the governor at TG_FRAC 0.8, the wind fed forward, the 7 deg ceiling,
-# the stall guard), as its three 6 h soaks passed (SOAK_ARGS= for the default design at the
-# fault table's scale 0.5).
+# layers the envelope keeps (the governor at TG_FRAC 0.8 with its planned pay-out, the wind
+# fed forward, the 7 deg ceiling, the stall guard), as its three 6 h soaks passed
+# (SOAK_ARGS= for the default design at the fault table's scale 0.5).
 SOAK_LAYERS := tools/experiments/results/turbulence
 SOAK_ARGS ?= --scale 1 --params tools/design/results/compare/gains/lqi-split.parm \
 	--params $(SOAK_LAYERS)/tg_frac08.parm --params $(SOAK_LAYERS)/wind_ff.parm \
-	--params $(SOAK_LAYERS)/ceiling_hw7.parm --params $(SOAK_LAYERS)/stall_guard.parm
+	--params $(SOAK_LAYERS)/ceiling_hw7.parm --params $(SOAK_LAYERS)/stall_guard.parm \
+	--params $(SOAK_LAYERS)/tg_plan.parm
 
 .PHONY: demo test soak lint bench clean clean-jit install
 
