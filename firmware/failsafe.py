@@ -145,17 +145,6 @@ class DriveTrackInputs:
     line_speed: tuple
     line_speed_sent: tuple
 
-    @classmethod
-    def of(cls, now_us, armed, drive_state, encoder_age_s, line_speed, line_speed_sent):
-        """The same snapshot as the constructor's, made without its frozen-field checks
-        (made every control period: a fifth of the constructor's time)."""
-        inputs = object.__new__(cls)
-        inputs.__dict__.update(
-            now_us=now_us, armed=armed, drive_state=drive_state, encoder_age_s=encoder_age_s,
-            line_speed=line_speed, line_speed_sent=line_speed_sent,
-        )  # fmt: skip
-        return inputs
-
 
 @dataclass
 class FailsafeActions:

@@ -1,5 +1,5 @@
-"""The per-period snapshots made without the frozen dataclass's checks
-(``FailsafeInputs.of``, ``DriveTrackInputs.of``) are the constructor's objects: equal,
+"""The per-period snapshot made without the frozen dataclass's checks
+(``FailsafeInputs.of``) is the constructor's object: equal,
 field for field, frozen all the same, and a missing or unknown field is the constructor's
 error. The estimator's ages written out (``health``, ``encoder_ages``) are ``age_s`` of
 each input, never heard included."""
@@ -12,7 +12,7 @@ import math
 import pytest
 
 from firmware.estimator import SOURCES, Estimator
-from firmware.failsafe import DriveTrackInputs, FailsafeInputs
+from firmware.failsafe import FailsafeInputs
 from firmware.parameters import ParamStore
 
 FIELDS = dict(
@@ -34,15 +34,6 @@ def test_failsafe_inputs_of_is_the_constructors():
         FailsafeInputs.of(**{k: v for k, v in FIELDS.items() if k != "gcs_lost"})
     with pytest.raises(TypeError):
         FailsafeInputs.of(**FIELDS, extra=1)
-
-
-def test_drive_track_inputs_of_is_the_constructors():
-    args = (2_000_000, True, (8, 1, 8), (0.01, math.inf, 0.02), (0.5, 0.0, -0.5), (0.4, 0.0, -0.6))
-    fast, made = DriveTrackInputs.of(*args), DriveTrackInputs(*args)
-    assert type(fast) is DriveTrackInputs and fast == made
-    assert [getattr(fast, f.name) for f in dataclasses.fields(made)] == list(args)
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        fast.armed = False
 
 
 def test_health_and_encoder_ages_are_age_s_of_each():

@@ -33,8 +33,8 @@ def test_rest_step_is_the_full_step():
         if k % 40 == 0 and k < 5000:  # commands every 0.4 s, then none: the watchdog
             rps = rng.choice([0.0, -0.0, 0.0, 0.5, -0.5, 3.0, -3.0, 1e-9])
             ring.drive.set_input_vel(rps, t)
-        rests += ring.drive.update(t) == 0.0 and ring.rate == 0.0
-        rps_in_force = ring.drive.update(t)
+        rps_in_force = ring.drive.update(t)  # the step's own update at t asks the same
+        rests += rps_in_force == 0.0 and ring.rate == 0.0
         ring.step(t, dt)
         rate, turn = _full_step(rate, turn, rps_in_force, ring.gear, ring.rate_max,
                                 ring.accel_max, dt)  # fmt: skip

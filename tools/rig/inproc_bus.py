@@ -112,7 +112,8 @@ class InProcessBus(can.BusABC):
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """The next frame or None at once (``BusABC.recv``'s filtering loop only when
-        filters are set: this is the in-process loop's per-frame path)."""
+        filters are set). It pops the front of the list, cheap for a period's few frames;
+        the in-process loop itself takes them all with :meth:`drain`."""
         if self._filters:
             return super().recv(timeout)
         q = self._queue
