@@ -122,3 +122,44 @@ class _noraise:
 
     def __exit__(self, *exc):
         return False
+
+
+def test_tether_damping_bracket_and_its_section():
+    veh = load_vehicle()
+    r = derived_ranges(veh)["damping_ratio"]
+    assert (r.low, r.nominal, r.high) == (0.0, 0.05, 0.5)
+    # 5 points: two below the nominal, two above, evenly: 0, 0.025 | 0.05 | 0.275, 0.5
+    assert r.grid(5) == pytest.approx([0.0, 0.025, 0.05, 0.275, 0.5])
+    moved = perturbed(veh, "damping_ratio", 0.2)
+    assert moved.get("tethers", "damping_ratio") == 0.2
+    assert moved.data["aero"] == veh.data["aero"]
+    assert {k: v for k, v in moved.data["tethers"].items() if k != "damping_ratio"} == {
+        k: v for k, v in veh.data["tethers"].items() if k != "damping_ratio"
+    }
+
+
+def test_tether_modes_take_the_damping_as_stiffness_proportional():
+    """The Kelvin-Voigt term is c = tau k on each line (tau = t_d sqrt(l_u)), so along a mode
+    whose stiffness is the lines' the damping ratio rises by tau omega / 2 (Rayleigh damping
+    proportional to stiffness): from no damping to 0.2, at 8 m/s, each of the three
+    tether-body modes (1.4-2 Hz) by that amount, to a few per cent."""
+    import numpy as np
+
+    from plant_sim.state import LU0
+    from plant_sim.trim import trim
+    from plant_sim.vehicle import P_TETHER_TD
+
+    veh = load_vehicle()
+    modes = {}
+    for z in (0.0, 0.2):
+        tr = trim(perturbed(veh, "damping_ratio", z), 8.0, 150.0, math.radians(10.0))
+        ev = np.linalg.eigvals(linearise(tr).A)
+        osc = sorted((e for e in ev if e.imag / (2 * math.pi) > 1.0), key=lambda e: -abs(e))
+        assert len(osc) == 3  # the tether-body modes: heave, surge-pitch, sway-roll
+        modes[z] = [(abs(e), -e.real / abs(e)) for e in osc]
+        if z:
+            lu = tr.state[LU0 : LU0 + 3]
+            tau = tr.params[P_TETHER_TD] * math.sqrt(float(np.mean(lu)))
+    for (w0, z0), (w1, z1) in zip(modes[0.0], modes[0.2], strict=True):
+        assert w1 == pytest.approx(w0, rel=0.01)  # the damping hardly moves the frequency
+        assert z1 - z0 == pytest.approx(tau * w1 / 2.0, rel=0.1)

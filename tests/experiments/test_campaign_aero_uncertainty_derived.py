@@ -1,14 +1,15 @@
-"""The default campaign samples the four estimated aerodynamic numbers uniformly over the
-ranges lta sensitivity derives for the campaign's nominal vehicle (bat35 or another file)."""
+"""The default campaign samples the four estimated aerodynamic numbers and the tethers'
+axial damping ratio uniformly over the ranges lta sensitivity gives for the campaign's
+nominal vehicle (bat35 or another file)."""
 
 import pytest
 
 from plant_sim.force_ratio import VEHICLES_DIR
 from plant_sim.vehicle import load_vehicle
-from tools.design.sensitivity import PARAMS, derived_ranges
+from tools.design.sensitivity import SECTIONS, derived_ranges
 from tools.experiments.campaign import CampaignError, load_campaign, parse_campaign, sample_run
 
-KEYS = [f"aero.{p}" for p in PARAMS]
+KEYS = [f"{sec}.{p}" for p, sec in SECTIONS.items()]
 
 
 def campaign(vehicle_file: str = "", key: str = "aero.Cm_alpha", spec=None):
@@ -57,6 +58,7 @@ def test_range_follows_the_nominal_vehicle():
     "key, spec, words",
     [
         ("aero.CL_alpha", None, "only for aero.cp_dx"),
+        ("tethers.diameter", None, "tethers.damping_ratio"),
         ("aero.cp_dx", {"dist": "derived", "low": 0.0}, "takes no other key"),
     ],
 )

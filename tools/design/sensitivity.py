@@ -1,5 +1,6 @@
 """``lta sensitivity``: what stays trimmed, stable and within the paper's targets as each
-estimated aerodynamic number of the vehicle moves over a plausible range.
+estimated aerodynamic number of the vehicle, and the tethers' axial damping, moves over a
+plausible range.
 
     lta sensitivity --out DIR [--vehicle FILE] [--params P ...] [--points N]
                     [--winds W ...] [--max-flights N] [--no-fly]
@@ -33,6 +34,14 @@ file's A_throat and d_ref. Their ranges are derived from the vehicle's own geome
   wing's is, about a quarter chord from its leading edge; with the CG at mid-length (the
   rotor and generator in the throat, a symmetric shell) that is l/4 ahead of the CG
   (fins ineffective), and l/4 behind mirrors it (fins carrying the centre as far aft).
+
+A fifth number is the tethers': the damping ratio of the lines' axial mode (``[tethers]
+damping_ratio``, a Kelvin-Voigt term; 0.05 in both files, an estimate nobody has
+measured). No geometry bounds it, so its range is declared (:data:`DAMPING_RANGE`): from 0,
+a line with no material damping (the bound), to 0.5, the most the turbulence envelope was
+flown with (damping added at the winch). The turbulence's slack is mostly that mode's; this
+study asks the other question, whether the paper's test and the loop's stability depend on
+it.
 
 Each value is screened with the linear model, at every wind of the schedule: the trims at
 the design point (150 m, 10 deg) and at the test's start (150 m, 5 deg) are searched
@@ -80,8 +89,17 @@ from tools.design.paper import DESIGN_ALTITUDE, DESIGN_PITCH, judge
 from tools.design.schedule_builder import DEFAULT_WINDS, build_schedule
 from tools.json_out import json_ready
 
-#: The estimated coefficients this study moves, in [aero] of the vehicle file.
+#: The estimated aerodynamic coefficients this study moves, in [aero] of the vehicle file.
 PARAMS = ("cp_dx", "Cm_alpha", "Cn_beta", "CY_beta")
+#: The estimated tether numbers it moves, in [tethers]: the axial mode's damping ratio (the
+#: turbulence envelope's slack is mostly that mode's, tools/experiments/results/turbulence/
+#: envelope/README.md, "What the slack is made of").
+LINE_PARAMS = ("damping_ratio",)
+#: Every number the study can move, and the vehicle file's section of each.
+SECTIONS = {**{k: "aero" for k in PARAMS}, **{k: "tethers" for k in LINE_PARAMS}}
+#: The axial damping ratio's range: no material damping at all (the bound) to the most the
+#: turbulence flights were flown with (damping added at the winch).
+DAMPING_RANGE = (0.0, 0.5)
 #: The envelope of the schedule, m/s.
 ENVELOPE = (4.0, 25.0)
 #: A linear step response counts as moved from the nominal's when its worst 2 % settling or
@@ -215,14 +233,24 @@ def derived_ranges(vehicle: Vehicle) -> dict[str, Range]:
         f"ring-wing aerodynamic centre at c/4 (Fletcher NACA TN 4117), CG at mid-length: "
         f"+-{length / 4:.3g} m",
     )  # fmt: skip
+    zeta = vehicle.data["tethers"]["damping_ratio"]
+    lo, hi = span(*DAMPING_RANGE, zeta)
+    out["damping_ratio"] = Range(
+        "damping_ratio", lo, hi, zeta, "-",
+        f"axial tether mode (Kelvin-Voigt): {lo:g} (no material damping, the bound) to {hi:g} "
+        "(damping added at the winch, the most flown in turbulence); the file's value an "
+        "unmeasured estimate",
+    )  # fmt: skip
     return out
 
 
 def perturbed(vehicle: Vehicle, key: str, value: float) -> Vehicle:
-    """The vehicle with ``[aero] key`` set to ``value`` (validated as a vehicle file)."""
+    """The vehicle with ``key`` of its section (:data:`SECTIONS`) set to ``value``
+    (validated as a vehicle file)."""
+    sec = SECTIONS[key]
     data = copy.deepcopy(vehicle.data)
-    data["aero"][key] = float(value)
-    return parse_vehicle(data, f"{vehicle.source} with aero.{key} = {value:g}")
+    data[sec][key] = float(value)
+    return parse_vehicle(data, f"{vehicle.source} with {sec}.{key} = {value:g}")
 
 
 def nominal_schedule(vehicle: Vehicle, winds) -> dict[float, object]:
@@ -348,8 +376,9 @@ def plot(result: dict, path: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    keys = [k for k in PARAMS if any(r["key"] == k for r in result["rows"])]
-    fig = Figure(figsize=(5.0 * len(keys), 4.6), layout="constrained")
+    keys = [k for k in SECTIONS if any(r["key"] == k for r in result["rows"])]
+    # at least the suptitle's width, for a single panel
+    fig = Figure(figsize=(max(5.0 * len(keys), 10.0), 4.6), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(keys), squeeze=False)[0]
     winds = result["winds"]
@@ -394,7 +423,7 @@ def _stderr(msg: str) -> None:
 
 def study(
     vehicle: Vehicle,
-    params=PARAMS,
+    params=tuple(SECTIONS),
     points: int = 5,
     winds=DEFAULT_WINDS,
     max_flights: int = 40,
@@ -410,8 +439,10 @@ def study(
                 f"--winds: {w:g} m/s is outside the envelope {ENVELOPE[0]:g}-{ENVELOPE[1]:g} m/s"
             )
     for p in params:
-        if p not in PARAMS:
-            raise SensitivityError(f"--params: unknown coefficient {p!r}; expected {list(PARAMS)}")
+        if p not in SECTIONS:
+            raise SensitivityError(
+                f"--params: unknown coefficient {p!r}; expected {list(SECTIONS)}"
+            )
     ranges = derived_ranges(vehicle)
     progress(f"sensitivity: {vehicle.name}: nominal schedule at {len(winds)} winds")
     sched_by_wind = nominal_schedule(vehicle, winds)
@@ -502,7 +533,7 @@ def write_report(result: dict, out: Path) -> str:
     table = format_table(result)
     g = result["ring_geometry"]
     lines = [
-        f"# Aerodynamic sensitivity: {result['vehicle']}",
+        f"# Sensitivity to the estimated numbers: {result['vehicle']}",
         "",
         f"Vehicle file: `{result['vehicle_file']}`. The shroud as an annular wing: outer "
         f"diameter {g['diameter_m']:.2f} m, chord {g['chord_m']:.2f} m, D/l "
@@ -606,13 +637,18 @@ def _count(text: str) -> int:
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "sensitivity",
-        help="trim, stability and the paper's targets as cp_dx, Cm_alpha, Cn_beta, CY_beta move",
+        help="trim, stability and the paper's targets as cp_dx, Cm_alpha, Cn_beta, CY_beta and "
+        "the tethers' axial damping ratio move",
         description=__doc__.splitlines()[0],
     )
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--vehicle", default=None, help="vehicle TOML file (default: bat35)")
     p.add_argument(
-        "--params", nargs="+", choices=PARAMS, default=list(PARAMS), help="coefficients to move"
+        "--params",
+        nargs="+",
+        choices=list(SECTIONS),
+        default=list(SECTIONS),
+        help="numbers to move",
     )
     p.add_argument("--points", type=_points, default=5, help="values per coefficient (>= 3)")
     p.add_argument(
@@ -631,7 +667,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 __all__ = [
+    "DAMPING_RANGE",
+    "LINE_PARAMS",
     "PARAMS",
+    "SECTIONS",
     "Range",
     "SensitivityError",
     "derived_ranges",

@@ -312,17 +312,19 @@ def _template(where: str, t, required: tuple[str, ...]) -> Template:
 
 
 def _derived_dist(where: str, key: str, spec: dict, nominal) -> Dist:
-    """``{ dist = "derived" }`` of an estimated aerodynamic coefficient: uniform over the
-    plausible range ``lta sensitivity`` derives for the nominal vehicle (the Munk moment of
-    the equivalent ellipsoid for Cm_alpha / Cn_beta, ring-wing data for CY_beta and cp_dx;
-    :func:`tools.design.sensitivity.derived_ranges`). Uniform: the range is a pair of bounds, with
-    no value inside it more likely than another."""
-    from tools.design.sensitivity import PARAMS, derived_ranges
+    """``{ dist = "derived" }`` of an estimated number: uniform over the plausible range
+    ``lta sensitivity`` gives for the nominal vehicle (the Munk moment of the equivalent
+    ellipsoid for Cm_alpha / Cn_beta, ring-wing data for CY_beta and cp_dx, the declared
+    bracket of the tethers' axial damping ratio; :func:`tools.design.sensitivity.
+    derived_ranges`). Uniform: the range is a pair of bounds, with no value inside it more
+    likely than another."""
+    from tools.design.sensitivity import SECTIONS, derived_ranges
 
     sec, _, k = key.partition(".")
-    if sec != "aero" or k not in PARAMS:
+    if SECTIONS.get(k) != sec:
         raise CampaignError(
-            f'{where}: dist = "derived": only for {", ".join("aero." + p for p in PARAMS)}'
+            f'{where}: dist = "derived": only for '
+            + ", ".join(f"{s}.{p}" for p, s in SECTIONS.items())
         )
     extra = sorted(set(spec) - {"dist"})
     if extra:
