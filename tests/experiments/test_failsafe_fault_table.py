@@ -132,3 +132,17 @@ def test_invalid_fault_stops_lta_hil_before_anything_starts(fault, words, tmp_pa
         assert w in lines[0], lines[0]
     # Nothing was started: no gain schedule designed, no process output, no trace.
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_case_flown_again_into_its_folder_flies_the_new_parameters(gains, tmp_path):
+    """A row flown a second time into the same folder with other parameters flies those
+    (the per-case gains file is rewritten, not reused): the second run's file holds the
+    new value, and the drive stall is detected when the new gain makes it."""
+    case = next(c for c in FAULT_TABLE if c.name == "drive_stall")
+    params = {**gains, **read_layers(list(SPLIT_WITH_GOVERNOR), require=False)}
+    first = run_case(case, params, tmp_path)
+    assert read_parm(tmp_path / "gains.parm")["TG_GAIN"] == params["TG_GAIN"] == 1.0
+    slower = {**params, "TG_GAIN": 0.5}  # a gentler cap pays the stalled line out later
+    second = run_case(case, slower, tmp_path)
+    assert read_parm(tmp_path / "gains.parm")["TG_GAIN"] == 0.5
+    assert second["detected_after_s"] > first["detected_after_s"]

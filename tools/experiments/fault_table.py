@@ -217,11 +217,12 @@ def run_case(
     path = out_dir / "scenario.toml"
     write_scenario(path, case_scenario(case, wind))
     sc = load_scenario(path)
-    gains_path = out_dir / "gains.parm"
-    if not gains_path.exists():
-        from firmware.parameters import write_parm
+    # written every time: a case flown again into the same folder with other layers must
+    # fly those, not the parameters of the run before
+    from firmware.parameters import write_parm
 
-        write_parm(gains_path, params, "gain schedule")
+    gains_path = out_dir / "gains.parm"
+    write_parm(gains_path, params, "gain schedule")
     _, rig = prepare_params(sc, out_dir, str(gains_path))
     values = {**read_layers([gains_path, rig], require=False), **case.extra}
     if wind is not None and "FS_TENS_MAX" in case.extra:
