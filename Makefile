@@ -16,7 +16,7 @@ SOAK_LAYERS := tools/experiments/results/turbulence
 SOAK_ARGS ?= --scale 1 --params tools/design/results/compare/gains/lqi-split.parm \
 	--params $(SOAK_LAYERS)/tg_frac08.parm --params $(SOAK_LAYERS)/wind_ff.parm \
 	--params $(SOAK_LAYERS)/ceiling_hw7.parm --params $(SOAK_LAYERS)/stall_guard.parm \
-	--params $(SOAK_LAYERS)/tg_plan.parm
+	--params $(SOAK_LAYERS)/tg_plan.parm --params $(SOAK_LAYERS)/tg_tens_tc05.parm
 
 .PHONY: demo test soak lint bench clean clean-jit install
 

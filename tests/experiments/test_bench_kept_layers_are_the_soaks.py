@@ -25,6 +25,6 @@ def soak_params() -> list[str]:
 def test_bench_flies_the_soaks_layers_in_order():
     soak = soak_params()
     bench = [KEPT_GAINS, *KEPT_LAYERS]
-    assert len(soak) == 6  # lqi-split and its five layers
+    assert len(soak) == 7  # lqi-split and its six layers
     assert [str(p.relative_to(REPO)) for p in bench] == soak
     assert all(p.is_file() for p in bench)

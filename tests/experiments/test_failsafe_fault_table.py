@@ -61,13 +61,15 @@ def test_fault_detected_acted_on_and_recovered(case, gains, tmp_path):
 
 
 #: The issue-15 controller as the turbulence envelope keeps it (``tools/README.md``): the
-#: split LQ servo's schedule under the governor with its planned pay-out, the anemometer fed
-#: forward, the high-wind pitch ceiling and the stall guard, over the designed gains.
+#: split LQ servo's schedule under the governor with its planned pay-out and its load cells
+#: low-passed over 0.5 s, the anemometer fed forward, the high-wind pitch ceiling and the
+#: stall guard, over the designed gains.
 _LAYERS = REPO / "tools/experiments/results/turbulence"
 SPLIT_WITH_GOVERNOR = (
     REPO / "tools/design/results/compare/gains/lqi-split.parm",
     *(_LAYERS / f"{name}.parm"
-      for name in ("tg_frac08", "wind_ff", "ceiling_hw7", "stall_guard", "tg_plan")),
+      for name in ("tg_frac08", "wind_ff", "ceiling_hw7", "stall_guard", "tg_plan",
+                   "tg_tens_tc05")),
 )  # fmt: skip
 
 

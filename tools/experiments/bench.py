@@ -129,7 +129,7 @@ KEPT_GAINS = _REPO / "tools" / "design" / "results" / "compare" / "gains" / "lqi
 KEPT_LAYERS = tuple(
     _LAYERS / name
     for name in ("tg_frac08.parm", "wind_ff.parm", "ceiling_hw7.parm", "stall_guard.parm",
-                 "tg_plan.parm")
+                 "tg_plan.parm", "tg_tens_tc05.parm")
 )  # fmt: skip
 KEPT_FLIGHT = {"wind": 25.0, "scale": 1.0, "seed": 1, "pitch": 7.0}
 
