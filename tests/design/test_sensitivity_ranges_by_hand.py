@@ -142,7 +142,7 @@ def test_tether_modes_take_the_damping_as_stiffness_proportional():
     """The Kelvin-Voigt term is c = tau k on each line (tau = t_d sqrt(l_u)), so along a mode
     whose stiffness is the lines' the damping ratio rises by tau omega / 2 (Rayleigh damping
     proportional to stiffness): from no damping to 0.2, at 8 m/s, each of the three
-    tether-body modes (1.4-2 Hz) by that amount, to a few per cent."""
+    tether-body modes (1.4-2 Hz) by that amount, within 10 %."""
     import numpy as np
 
     from plant_sim.state import LU0

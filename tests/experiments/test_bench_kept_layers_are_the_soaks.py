@@ -1,5 +1,6 @@
-"""``lta bench loop`` times the turbulence envelope's kept configuration: its gains and
-layers (``tools.experiments.bench.KEPT_GAINS``, ``KEPT_LAYERS``) are the ones ``make soak``
+"""The turbulence envelope's kept configuration, which ``lta bench loop`` times and the
+fault-table tests fly: its gains and layers (``tools.experiments.turbulence.KEPT_GAINS``,
+``KEPT_LAYERS``) are the ones ``make soak``
 flies (the Makefile's ``SOAK_ARGS``), in the same order, and each file exists. One source,
 checked: a layer added to the soak and not to the bench (or the other way) fails here."""
 
@@ -9,7 +10,7 @@ import re
 
 from rig_files import REPO
 
-from tools.experiments.bench import KEPT_GAINS, KEPT_LAYERS
+from tools.experiments.turbulence import KEPT_GAINS, KEPT_LAYERS
 
 
 def soak_params() -> list[str]:

@@ -18,6 +18,7 @@ from rig_files import DATA, REPO, session_params
 from firmware.failsafe import rule_table
 from firmware.parameters import read_layers, read_parm
 from tools.experiments.fault_table import FAULT_START, FAULT_TABLE, run_case
+from tools.experiments.turbulence import KEPT_GAINS, KEPT_LAYERS
 
 
 @pytest.fixture(scope="module")
@@ -61,16 +62,10 @@ def test_fault_detected_acted_on_and_recovered(case, gains, tmp_path):
 
 
 #: The issue-15 controller as the turbulence envelope keeps it (``tools/README.md``): the
-#: split LQ servo's schedule under the governor with its planned pay-out and its load cells
-#: low-passed over 0.5 s, the anemometer fed forward, the high-wind pitch ceiling and the
-#: stall guard, over the designed gains.
-_LAYERS = REPO / "tools/experiments/results/turbulence"
-SPLIT_WITH_GOVERNOR = (
-    REPO / "tools/design/results/compare/gains/lqi-split.parm",
-    *(_LAYERS / f"{name}.parm"
-      for name in ("tg_frac08", "wind_ff", "ceiling_hw7", "stall_guard", "tg_plan",
-                   "tg_tens_tc05")),
-)  # fmt: skip
+#: split LQ servo's schedule under its layers (the governor with its planned pay-out and its
+#: load cells low-passed over 0.5 s, the anemometer fed forward, the high-wind pitch ceiling
+#: and the stall guard), the list ``make soak`` flies.
+SPLIT_WITH_GOVERNOR = (KEPT_GAINS, *KEPT_LAYERS)
 
 
 @pytest.mark.parametrize(

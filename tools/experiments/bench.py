@@ -48,6 +48,7 @@ from plant_sim.state import THETA
 from plant_sim.trim import trim
 from plant_sim.vehicle import load_vehicle
 from tools.cli_args import positive_float
+from tools.experiments.turbulence import KEPT_GAINS, KEPT_LAYERS, KEPT_PITCH
 
 
 def bench_plant(duration: float = 300.0, baseline_duration: float = 20.0, repeats: int = 3) -> dict:
@@ -118,20 +119,11 @@ LOOP_GOALS = {
 }
 #: the hubs ``lta bench loop`` measures, in this order: the default first, then its baseline
 BENCH_HUBS = ("lta", "remote")
-_REPO = Path(__file__).resolve().parents[2]
-_LAYERS = _REPO / "tools" / "experiments" / "results" / "turbulence"
 #: the turbulence flight ``lta bench loop`` also times: the issue-15 envelope's kept
-#: configuration (the law and its layers, in order, as ``make soak``'s SOAK_ARGS fly them:
-#: ``tests/experiments/test_bench_kept_layers_are_the_soaks.py``) at its 25 m/s edge,
-#: Dryden scale 1, seed 1, at the envelope's 7 deg; its baseline the same wind and seed with
-#: the law alone
-KEPT_GAINS = _REPO / "tools" / "design" / "results" / "compare" / "gains" / "lqi-split.parm"
-KEPT_LAYERS = tuple(
-    _LAYERS / name
-    for name in ("tg_frac08.parm", "wind_ff.parm", "ceiling_hw7.parm", "stall_guard.parm",
-                 "tg_plan.parm", "tg_tens_tc05.parm")
-)  # fmt: skip
-KEPT_FLIGHT = {"wind": 25.0, "scale": 1.0, "seed": 1, "pitch": 7.0}
+#: configuration (``tools.experiments.turbulence.KEPT_GAINS``, ``KEPT_LAYERS``) at its 25 m/s
+#: edge, Dryden scale 1, seed 1, at the envelope's pitch; its baseline the same wind and seed
+#: with the law alone
+KEPT_FLIGHT = {"wind": 25.0, "scale": 1.0, "seed": 1, "pitch": KEPT_PITCH}
 
 
 def scenario_of_length(src: Path, duration: float, out_dir: Path) -> Path:

@@ -210,7 +210,7 @@ def run_case(
     case: FaultCase, params: dict[str, float], out_dir: Path, wind: float | None = None
 ) -> dict:
     """Fly one case; returns its row of the table."""
-    from firmware.parameters import read_layers
+    from firmware.parameters import read_layers, write_parm
     from tools.rig.hil import prepare_params
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -219,8 +219,6 @@ def run_case(
     sc = load_scenario(path)
     # written every time: a case flown again into the same folder with other layers must
     # fly those, not the parameters of the run before
-    from firmware.parameters import write_parm
-
     gains_path = out_dir / "gains.parm"
     write_parm(gains_path, params, "gain schedule")
     _, rig = prepare_params(sc, out_dir, str(gains_path))

@@ -31,6 +31,19 @@ from tools.json_out import json_ready
 from tools.rig.closed_loop import run_in_process
 
 SETPOINT = (150.0, 5.0)  # m, deg
+_REPO = Path(__file__).resolve().parents[2]
+_LAYERS = _REPO / "tools" / "experiments" / "results" / "turbulence"
+#: the envelope's kept configuration (results/turbulence/envelope/README.md): the law's
+#: gains and its parameter layers, in the order they are loaded; ``make soak``'s SOAK_ARGS
+#: fly them (checked: ``tests/experiments/test_bench_kept_layers_are_the_soaks.py``), and so
+#: do ``lta bench loop`` and the fault-table tests
+KEPT_GAINS = _REPO / "tools" / "design" / "results" / "compare" / "gains" / "lqi-split.parm"
+KEPT_LAYERS = tuple(
+    _LAYERS / name
+    for name in ("tg_frac08.parm", "wind_ff.parm", "ceiling_hw7.parm", "stall_guard.parm",
+                 "tg_plan.parm", "tg_tens_tc05.parm")
+)  # fmt: skip
+KEPT_PITCH = 7.0  # deg, the set-point the kept configuration flies the envelope at
 DEPARTED_ALT_M = 50.0  # m from the set-point: lost (lta compare-designs uses these too)
 DEPARTED_ROLL_DEG = 45.0  # deg: lost
 
