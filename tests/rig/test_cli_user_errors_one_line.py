@@ -125,6 +125,8 @@ BAD_RUNS = [
     (["demo", "--scenario", "{toml}", "--out", "{dir}/demo"], "TOML"),
     (["gs", "run", "{toml}", "--connect", "udpin:127.0.0.1:1"], "TOML"),
     (["bench", "nothing"], "nothing"),
+    (["bench", "loop", "--repeats", "0"], "--repeats: expected a whole number >= 1, got '0'"),
+    (["campaign", "{dir}/none.toml", "--seed", "-1"], "--seed: expected a whole number >= 0"),
 ]
 
 

@@ -49,7 +49,7 @@ from plant_sim.errors import TrimError
 from plant_sim.force_ratio import DEFAULT_VEHICLE, GAS_DENSITIES, case_from_file
 from plant_sim.trim import trim
 from plant_sim.vehicle import Vehicle, load_vehicle
-from tools.cli_args import finite_float, nonnegative_float, positive_float
+from tools.cli_args import finite_float, nonnegative_float, positive_float, positive_int
 from tools.design import tuning as tuning_mod
 from tools.design.control_design import Design, DesignError, design, simulate_linear, step_metrics
 from tools.design.envelope_design import (
@@ -767,16 +767,6 @@ def run(args) -> int:
     return 0
 
 
-def positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected at least 1, got {n}")
-    return n
-
-
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "design",
@@ -848,4 +838,4 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-__all__ = ["add_parser", "positive_int", "run", "transition_speeds", "write_report"]
+__all__ = ["add_parser", "run", "transition_speeds", "write_report"]

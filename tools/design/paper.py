@@ -41,9 +41,8 @@ import numpy as np
 
 from plant_sim.trim import trim
 from plant_sim.vehicle import Vehicle, load_vehicle
-from tools.cli_args import positive_float
+from tools.cli_args import positive_float, positive_int
 from tools.design.control_design import Design
-from tools.design.design_cli import positive_int
 from tools.design.nonlinear_check import StepScenario, closed_loop_linear, closed_loop_nonlinear
 from tools.design.schedule_builder import DEFAULT_WINDS, TUNED_SEARCH, build_schedule
 from tools.json_out import json_ready

@@ -29,6 +29,7 @@ simulated seconds per wall second per worker and the speed-up of 2 workers over 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -47,7 +48,7 @@ from plant_sim.scenario import SCENARIO_DIR
 from plant_sim.state import THETA
 from plant_sim.trim import trim
 from plant_sim.vehicle import load_vehicle
-from tools.cli_args import positive_float
+from tools.cli_args import positive_float, positive_int
 from tools.experiments.turbulence import KEPT_GAINS, KEPT_LAYERS, KEPT_PITCH
 
 
@@ -145,6 +146,7 @@ def bench_loop(
     realtime_duration: float = 60.0,
     scenario: Path = DEFAULT_SCENARIO,
     out_dir: Path | None = None,
+    repeats: int = 3,
 ) -> dict:
     """Lockstep speed in one process and over the hub, then real-time jitter and overruns.
 
@@ -158,12 +160,17 @@ def bench_loop(
         The scenario (default ``plant_sim/scenarios/paper.toml``).
     out_dir : Path, optional
         Where the runs write (default a temporary directory, removed afterwards).
+    repeats : int
+        How many times each in-process form is flown (interleaved); its figure is the
+        fastest, with the median and the CPU time beside it.
     """
+    if repeats < 1:
+        raise ValueError(f"repeats: expected >= 1, got {repeats}")
     with contextlib.redirect_stdout(sys.stderr):  # the launcher's progress lines: not stdout
-        return _bench_loop(duration, realtime_duration, scenario, out_dir)
+        return _bench_loop(duration, realtime_duration, scenario, out_dir, repeats)
 
 
-def _bench_loop(duration, realtime_duration, scenario, out_dir) -> dict:
+def _bench_loop(duration, realtime_duration, scenario, out_dir, repeats) -> dict:
     from firmware.parameters import read_parm
     from plant_sim.scenario import load_scenario
     from tools.rig.closed_loop import run_in_process
@@ -186,35 +193,70 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir) -> dict:
         values = {**read_parm(gains), **read_parm(rig)}
         # warm-up: numba's cache is loaded (or filled) outside the timed runs
         run_in_process(sc, values, None, duration=0.1)
-        r = run_in_process(sc, values, out_dir / "inproc", duration=duration)
-        # the baseline: the same loop over python-can's virtual bus (what the in-process
-        # bus replaced), with the lean per-tick path of both sides all the same
-        v = run_in_process(sc, values, out_dir / "inproc-virtual", duration=duration, bus="virtual")
-        # and the in-process bus carrying python-can's can.Message frames (its path before
-        # the light frames, tools/rig/inproc_bus.Frame)
-        mm = run_in_process(
-            sc, values, out_dir / "inproc-message", duration=duration, bus="inproc-message"
-        )
+        # Each of the three in-process forms flown ``repeats`` times, interleaved (a busy
+        # neighbour then slows each form alike). Its speed is its fastest run, as timeit
+        # and ``lta bench plant`` take it: a slower run is another process's time, not the
+        # loop's; the median and the CPU time are reported beside it.
+        # The baselines: the same loop over python-can's virtual bus (what the in-process
+        # bus replaced), with the lean per-tick path of both sides all the same, and the
+        # in-process bus carrying python-can's can.Message frames (its path before the
+        # light frames, tools/rig/inproc_bus.Frame).
+        forms = {
+            "inproc": "inproc",
+            "virtual": "inproc-virtual",
+            "inproc-message": "inproc-message",
+        }
+        runs = {bus: [] for bus in forms}
+        for _ in range(repeats):
+            for bus, name in forms.items():
+                c0 = time.process_time()
+                res = run_in_process(sc, values, out_dir / name, duration=duration,
+                                     bus=bus)  # fmt: skip
+                cpu = time.process_time() - c0
+                runs[bus].append({"wall_seconds": res["wall_seconds"], "cpu_seconds": cpu,
+                                  "truth": _digest(out_dir / name / "truth.csv")})  # fmt: skip
+        reference = runs["inproc"][0]["truth"]
+
+        def best(bus):
+            rs = runs[bus]
+            walls = sorted(r["wall_seconds"] for r in rs)
+            return {
+                "wall_seconds": walls[0],
+                "x_realtime": duration / walls[0],
+                "x_realtime_runs": [duration / r["wall_seconds"] for r in rs],
+                "x_realtime_median": duration / float(np.median(walls)),
+                "cpu_x_realtime": duration / min(r["cpu_seconds"] for r in rs),
+                "truth_identical": all(r["truth"] == reference for r in rs),
+            }
+
+        r, v, mm = best("inproc"), best("virtual"), best("inproc-message")
         inproc = {
             "sim_seconds": duration,
-            "wall_seconds": r["wall_seconds"],
-            "x_realtime": r["x_realtime"],
+            "repeats": repeats,
+            **{
+                k: r[k]
+                for k in (
+                    "wall_seconds",
+                    "x_realtime",
+                    "x_realtime_runs",
+                    "x_realtime_median",
+                    "cpu_x_realtime",
+                )
+            },  # fmt: skip
+            "repeats_truth_identical": r["truth_identical"],
             "virtual_bus_wall_seconds": v["wall_seconds"],
             "virtual_bus_x_realtime": v["x_realtime"],
-            "virtual_bus_truth_identical": (out_dir / "inproc-virtual" / "truth.csv").read_bytes()
-            == (out_dir / "inproc" / "truth.csv").read_bytes(),
+            "virtual_bus_x_realtime_median": v["x_realtime_median"],
+            "virtual_bus_truth_identical": v["truth_identical"],
             "message_frames_wall_seconds": mm["wall_seconds"],
             "message_frames_x_realtime": mm["x_realtime"],
-            "message_frames_truth_identical": (
-                out_dir / "inproc-message" / "truth.csv"
-            ).read_bytes()
-            == (out_dir / "inproc" / "truth.csv").read_bytes(),
+            "message_frames_x_realtime_median": mm["x_realtime_median"],
+            "message_frames_truth_identical": mm["truth_identical"],
         }
         inproc["layers"] = _layers_runs(out_dir / "layers", min(duration, 120.0))
         hubs = {kind: _hub_run(kind, sc_path, out_dir, duration, gains) for kind in BENCH_HUBS}
-        reference = (out_dir / "inproc" / "truth.csv").read_bytes()
         for kind in BENCH_HUBS:
-            truth = (out_dir / f"hub-{kind}" / "truth.csv").read_bytes()
+            truth = _digest(out_dir / f"hub-{kind}" / "truth.csv")
             hubs[kind]["truth_identical"] = truth == reference
         same = all(h["truth_identical"] for h in hubs.values())
         rt_len = max(realtime_duration, 60.0)
@@ -241,6 +283,11 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir) -> dict:
     finally:
         if tmp is not None:
             tmp.cleanup()
+
+
+def _digest(path: Path) -> str:
+    """The SHA-256 of a file (a run's ``truth.csv``, compared byte for byte)."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _layers_runs(out_dir: Path, seconds: float) -> dict:
@@ -363,6 +410,14 @@ def format_loop(r: dict) -> str:
         f"{ip['wall_seconds']:8.1f}   {g['inproc_x_realtime']:.0f} x: "
         f"{ok(ip['x_realtime'] >= g['inproc_x_realtime'])}",
     ]
+    if "x_realtime_runs" in ip:
+        each = " / ".join(f"{x:.1f}" for x in ip["x_realtime_runs"])
+        lines.append(
+            f"    fastest of {ip['repeats']} runs, interleaved with the baselines' (each: "
+            f"{each}; median {ip['x_realtime_median']:.1f}; on CPU time "
+            f"{ip['cpu_x_realtime']:.1f}); truth.csv the same in every run: "
+            f"{'yes' if ip['repeats_truth_identical'] else 'NO'}"
+        )
     if "virtual_bus_x_realtime" in ip:
         lines.append(
             f"  {'one process over python-can virtual (baseline)':50s} "
@@ -588,7 +643,8 @@ def _handler(args) -> int:
         print(json.dumps(r, indent=2) if args.json else format_plant(r))
         return 0
     if args.what == "loop":
-        r = bench_loop(duration=args.duration or 600.0, realtime_duration=args.realtime_duration)
+        r = bench_loop(duration=args.duration or 600.0, realtime_duration=args.realtime_duration,
+                       repeats=args.repeats)  # fmt: skip
         print(json.dumps(r, indent=2) if args.json else format_loop(r))
         return 0
     if args.what == "campaign":
@@ -607,12 +663,19 @@ def add_parser(subparsers):
         default=None,
         help="simulated s (default: plant 300, loop 600, campaign 30 per run)",
     )
-    p.add_argument("--runs", type=int, default=8, help="campaign: number of runs (default 8)")
+    p.add_argument("--runs", type=positive_int, default=8, help="campaign: number of runs (default 8)")
     p.add_argument(
         "--realtime-duration",
         type=positive_float,
         default=60.0,
         help="loop: length of the real-time run, s (at least 60)",
+    )
+    p.add_argument(
+        "--repeats",
+        type=positive_int,
+        default=3,
+        help="loop: runs of each in-process form, interleaved; the fastest is its figure "
+        "(default 3)",
     )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_handler)

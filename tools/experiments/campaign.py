@@ -42,7 +42,7 @@ import numpy as np
 
 from plant_sim.errors import PlantError
 from plant_sim.vehicle import SCHEMA
-from tools.cli_args import PARAMS_HELP
+from tools.cli_args import PARAMS_HELP, nonnegative_int, positive_int
 
 log = logging.getLogger("campaign")
 
@@ -1107,27 +1107,6 @@ def _handler(args) -> int:
     return 0
 
 
-def _nonneg_int(text: str) -> int:
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
-
-
-def _pos_int(text: str) -> int:
-    import argparse
-
-    v = _nonneg_int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return v
-
-
 def add_parser(subparsers):
     p = subparsers.add_parser(
         "campaign",
@@ -1135,15 +1114,17 @@ def add_parser(subparsers):
         description=__doc__.splitlines()[0],
     )
     p.add_argument("file", help="campaign TOML (see tools/experiments/campaigns/example.toml)")
-    p.add_argument("--runs", type=_pos_int, default=None, help="number of runs (default: file's)")
     p.add_argument(
-        "--workers", type=_pos_int, default=None, help="LocalCluster processes (default: cores)"
+        "--runs", type=positive_int, default=None, help="number of runs (default: file's)"
+    )
+    p.add_argument(
+        "--workers", type=positive_int, default=None, help="LocalCluster processes (default: cores)"
     )
     p.add_argument("--scheduler", default=None, help="an existing Dask scheduler, tcp://HOST:8786")
     p.add_argument("--out", required=True, help="output directory (resumed if it exists)")
-    p.add_argument("--only", type=_nonneg_int, default=None,
+    p.add_argument("--only", type=nonnegative_int, default=None,
                    help="re-run run I alone, in this process, into OUT/run_IIIII/")  # fmt: skip
-    p.add_argument("--seed", type=_nonneg_int, default=None, help="override [campaign] seed")
+    p.add_argument("--seed", type=nonnegative_int, default=None, help="override [campaign] seed")
     p.add_argument(
         "--params",
         action="append",
