@@ -191,8 +191,9 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir, repeats) -> dict
         sc = load_scenario(sc_path)
         gains, rig = prepare_params(sc, out_dir, None)
         values = {**read_parm(gains), **read_parm(rig)}
-        # warm-up: numba's cache is loaded (or filled) outside the timed runs
-        run_in_process(sc, values, None, duration=0.1)
+        # warm-up: numba's cache is loaded (or filled) outside the timed runs, for the
+        # functions of the 1 Hz periods too (the slow frames, the schedule task)
+        run_in_process(sc, values, None, duration=2.0)
         # Each of the three in-process forms flown ``repeats`` times, interleaved (a busy
         # neighbour then slows each form alike). Its speed is its fastest run, as timeit
         # and ``lta bench plant`` take it: a slower run is another process's time, not the
