@@ -234,16 +234,11 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir, repeats) -> dict
         inproc = {
             "sim_seconds": duration,
             "repeats": repeats,
-            **{
-                k: r[k]
-                for k in (
-                    "wall_seconds",
-                    "x_realtime",
-                    "x_realtime_runs",
-                    "x_realtime_median",
-                    "cpu_x_realtime",
-                )
-            },  # fmt: skip
+            "wall_seconds": r["wall_seconds"],
+            "x_realtime": r["x_realtime"],
+            "x_realtime_runs": r["x_realtime_runs"],
+            "x_realtime_median": r["x_realtime_median"],
+            "cpu_x_realtime": r["cpu_x_realtime"],
             "repeats_truth_identical": r["truth_identical"],
             "virtual_bus_wall_seconds": v["wall_seconds"],
             "virtual_bus_x_realtime": v["x_realtime"],
@@ -664,7 +659,9 @@ def add_parser(subparsers):
         default=None,
         help="simulated s (default: plant 300, loop 600, campaign 30 per run)",
     )
-    p.add_argument("--runs", type=positive_int, default=8, help="campaign: number of runs (default 8)")
+    p.add_argument(
+        "--runs", type=positive_int, default=8, help="campaign: number of runs (default 8)"
+    )
     p.add_argument(
         "--realtime-duration",
         type=positive_float,
