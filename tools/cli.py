@@ -27,7 +27,7 @@ from tools.design import (
     trim_report,
 )
 from tools.design.control_design import DesignError
-from tools.experiments import bench, campaign, soak, turbulence
+from tools.experiments import bench, campaign, campaign_compare, soak, turbulence
 from tools.experiments import fault_table as faults
 from tools.rig import bus_load, demo, hil, open_loop, replay
 from tools.rig.can_hub import HubError
@@ -61,6 +61,7 @@ SUBCOMMANDS = (
     bus_load,
     bench,
     campaign,
+    campaign_compare,
     faults,
     soak,
     turbulence,
