@@ -13,7 +13,7 @@ import pytest
 from tools.experiments.campaign_compare import CompareError, compare, mcnemar_exact
 
 COLUMNS = ["index", "seed", "wind_mps", "turbulence_scale", "vehicle.tethers.damping_ratio",
-           "status", "reason", "wall_seconds"]  # fmt: skip
+           "status", "reason", "altitude_excursion_m", "wall_seconds"]  # fmt: skip
 
 
 def _table(path, rows):
@@ -27,7 +27,17 @@ def _table(path, rows):
 
 def _runs(statuses, winds, zetas):
     return [
-        [i, 100 + i, w, 0.5, z, s, "" if s == "ok" else "slack tether (min tension 0 N)", 1.0]
+        [
+            i,
+            100 + i,
+            w,
+            0.5,
+            z,
+            s,
+            "" if s == "ok" else "slack tether (min tension 0 N)",
+            1.0 if s == "ok" else 12.0 * i,
+            1.0,
+        ]
         for i, (s, w, z) in enumerate(zip(statuses, winds, zetas, strict=True))
     ]
 
@@ -59,6 +69,10 @@ def test_paired_counts_bands_and_halves(tmp_path):
     assert band[(20.0, 25.0)]["runs"] == 1 and band[(16.0, 20.0)]["runs"] == 0
     assert math.isnan(band[(16.0, 20.0)]["A"]["rate"])
     assert s["failure_reasons"]["A"]["slack tether"] == 3
+    # lost: excursion over 50 m; the failed runs fly 12 m x their index, so of A (3, 4, 5)
+    # run 5 only (60 m), of B (1, 5) run 5 only
+    assert s["lost"]["A"]["ok"] == 1 and s["lost"]["B"]["ok"] == 1
+    assert band[(20.0, 25.0)]["lost"] == {"A": 1, "B": 1}
     (zeta,) = [h for h in s["input_halves"] if h["input"] == "vehicle.tethers.damping_ratio"]
     # median 0.25: the lower half (0, 0.1, 0.2) A passes all, the upper (0.3-0.5) none
     assert zeta["A"]["low"]["ok"] == 3 and zeta["A"]["high"]["ok"] == 0

@@ -4,7 +4,10 @@ A campaign (``lta campaign``) draws each run's wind, faults and vehicle from its
 index alone, so two campaigns of the same file and seed fly the same conditions, whatever
 firmware parameters each was given. This compares them on those paired runs:
 
-* the success rate of each, with its 95 % Wilson interval, and per wind band;
+* the success rate of each, with its 95 % Wilson interval, and per wind band; and how
+  many runs each lost (the altitude more than ``DEPARTED_ALT_M``, the turbulence sweep's
+  departure, from the target after the settling allowance), since a run fails the
+  campaign's success as well for a 3 m excursion in a gust as for a shroud on the ground;
 * the paired counts (a run one passes and the other fails), with McNemar's exact test:
   on paired runs the question is not how far the two rates are apart but how often the
   designs disagree, and which way;
@@ -30,6 +33,7 @@ import numpy as np
 from tools.cli_args import UsageError
 from tools.experiments.campaign import RUNS_CSV, load_table
 from tools.experiments.campaign_report import REASONS, WIND_BANDS, wilson
+from tools.experiments.turbulence import DEPARTED_ALT_M
 from tools.json_out import json_ready
 
 #: the columns a run's conditions are drawn into (beside the ``vehicle.*`` ones), which
@@ -87,6 +91,14 @@ def _rate(ok: int, n: int) -> dict:
     return {"ok": ok, "runs": n, "rate": ok / n if n else math.nan, "rate_95": [lo, hi]}
 
 
+def _excursion(row: dict) -> float:
+    """A run's altitude excursion, m (a run that did not fly: none)."""
+    try:
+        return float(row["altitude_excursion_m"])
+    except (KeyError, ValueError):
+        return float("nan")
+
+
 def _band_of(w: float) -> int | None:
     for j, (a, b) in enumerate(zip(WIND_BANDS[:-1], WIND_BANDS[1:], strict=True)):
         if a <= w < b or (b == WIND_BANDS[-1] and w == b):
@@ -107,6 +119,8 @@ def compare(named: dict[str, Path]) -> dict:
         "dirs": {n: str(d) for n, d in named.items()},
     }
     out["success"] = {n: _rate(sum(ok[n].values()), len(index)) for n in named}
+    lost = {n: {i: _excursion(t[i]) > DEPARTED_ALT_M for i in index} for n, t in tables.items()}
+    out["lost"] = {n: _rate(sum(lost[n].values()), len(index)) for n in named}
     bands = []
     for j, (a, b) in enumerate(zip(WIND_BANDS[:-1], WIND_BANDS[1:], strict=True)):
         sel = [i for i in index if _band_of(float(ref[i]["wind_mps"])) == j]
@@ -172,13 +186,17 @@ def markdown(s: dict, command: str) -> str:
     L = [f"# Campaigns compared run for run ({s['runs']} paired runs)", "",
          "Each run's wind, faults and vehicle are the same in every column (the same file and "
          "seed); only the firmware's parameters differ. Success rates with their 95 % Wilson "
-         "interval.", "", "| design | campaign | success |", "|---|---|---|"]  # fmt: skip
-    L += [f"| {n} | `{s['dirs'][n]}` | **{_pct(s['success'][n])}** |" for n in names]
-    L += ["", "## Per wind band", "", "| wind [m/s] | runs | " + " | ".join(names) + " |",
+         f"interval. Lost: the altitude more than {DEPARTED_ALT_M:g} m from the target after "
+         "the settling allowance.", "",
+         "| design | campaign | success | lost |", "|---|---|---|---|"]  # fmt: skip
+    L += [f"| {n} | `{s['dirs'][n]}` | **{_pct(s['success'][n])}** | {_pct(s['lost'][n])} |"
+          for n in names]  # fmt: skip
+    L += ["", "## Per wind band (success; runs lost)", "",
+          "| wind [m/s] | runs | " + " | ".join(names) + " |",
           "|---|---|" + "---|" * len(names)]  # fmt: skip
     for b in s["wind_bands"]:
         L.append(f"| {b['wind_from']:g} - {b['wind_to']:g} | {b['runs']} | "
-                 + " | ".join(_pct(b[n]) for n in names) + " |")  # fmt: skip
+                 + " | ".join(f"{_pct(b[n])}; {b['lost'][n]}" for n in names) + " |")  # fmt: skip
     L += ["", "![success per wind band](compare.png)", "", "## Run for run", "",
           "| A | B | both ok | only A ok | only B ok | both failed | McNemar exact p |",
           "|---|---|---|---|---|---|---|"]  # fmt: skip
