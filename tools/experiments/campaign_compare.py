@@ -130,6 +130,7 @@ def compare(named: dict[str, Path]) -> dict:
                 "wind_to": b,
                 "runs": len(sel),
                 **{n: _rate(sum(ok[n][i] for i in sel), len(sel)) for n in named},
+                "lost": {n: sum(lost[n][i] for i in sel) for n in named},
             }
         )
     out["wind_bands"] = bands
