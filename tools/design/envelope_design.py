@@ -101,7 +101,7 @@ from tools.design.control_design import (
 from tools.design.linearise import LinearModel, default_steps, linearise
 
 #: The design names ``--design`` accepts.
-DESIGNS = ("paper", "lqi", "lqi-tension", "lqi-split", "lqi-split-ff")
+DESIGNS = ("paper", "lqi", "lqi-tension", "lqi-split", "lqi-split-ff", "lqi-split-mm")
 #: Prescribed degree of stability, 1/s: every closed-loop eigenvalue of the discrete loop
 #: has |z| <= exp(-ALPHA dt). 0.03 /s leaves a margin over the issue's 0.02 /s for the
 #: interpolation between points.
@@ -519,6 +519,10 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
     log = logging.getLogger("schedule")
     roll_out_from = float(kw.pop("roll_out_from", ROLL_OUT_FROM))
     table = kw.pop("split_table", None)  # a vehicle's own SPLIT_TUNING (None: bat35's)
+    if design == "lqi-split-mm":  # the same sampled vehicles at every point
+        from tools.design.multi_model import sample_vehicles
+
+        kw.setdefault("lateral_vehicles", sample_vehicles(vehicle))
     grid = {}
     winds = [float(w) for w in winds]
     for iw, w in enumerate(winds):
@@ -813,6 +817,7 @@ def split_lqi_design(
     roll_integral: bool = True,
     dt: float = DEFAULT_DT,
     lin: LinearModel | None = None,
+    lateral_vehicles: list | None = None,
 ) -> Design:
     """The patents' decoupled structure as two LQ servos (US 9,187,165; US 11,230,391:
     altitude and pitch from the average and fore-aft tether rates, roll from the
@@ -836,6 +841,12 @@ def split_lqi_design(
       by its stiffness, no roll set-point), the design's outputs altitude and pitch: where
       the roll response to the left-right input reverses (:func:`roll_static_zero`), a roll
       integral cannot decay.
+    * ``lateral_vehicles``: other vehicles (:func:`tools.design.multi_model.sample_vehicles`)
+      over which the lateral loop's state gain is then made robust
+      (:func:`tools.design.multi_model.robust_row`: the soft minimum of the closed-loop
+      decays over them and this trim's vehicle, at this trim's wind, altitude and pitch,
+      with this design's lateral command noise as a ceiling); ``extra["design"]`` is then
+      "lqi-split-mm".
 
     Returns
     -------
@@ -903,16 +914,26 @@ def split_lqi_design(
         kxz[np.ix_(ui, si)] = kx
         kxiz[np.ix_(ui, yi)] = kxi
         info[key] = {"alpha": float(al), "r_scale": float(s)}
-    kx = tu.T @ kxz @ t
     kxi = tu.T @ kxiz
     ki = -kxi
     nx, nu = steady_state_map(a, b, c)
-    kp = feedforward * (kx @ nx + nu)
-    kd = feedforward_split(kx, c, kp)
+
+    def gains(kxz_):
+        kx_ = tu.T @ kxz_ @ t
+        kp_ = feedforward * (kx_ @ nx + nu)
+        return kx_, feedforward_split(kx_, c, kp_), kp_
+
+    if lateral_vehicles:
+        kxz[2, anti], info["anti"]["multi_model"] = _robust_lateral(
+            lin, trim, lateral_vehicles, kxz, anti, gains, c, ki, tu, names_z
+        )
+    kx, kd, kp = gains(kxz)
     d = _design_from_gains(trim, lin, a, b, c, ad, bd, kx, kd, kp, ki, q, r, outputs, dt,
                            feedforward)  # fmt: skip
     d.extra.update(
-        design="lqi-split-ff" if wind_ff > 0 else "lqi-split",
+        design="lqi-split-mm"
+        if lateral_vehicles
+        else ("lqi-split-ff" if wind_ff > 0 else "lqi-split"),
         alpha=float(alpha),
         lateral_alpha=float(lateral_alpha),
         loops=info,
@@ -924,6 +945,29 @@ def split_lqi_design(
         Kx=kx,
     )
     return d
+
+
+def _robust_lateral(lin, trim, vehicles, kxz, anti, gains, c, ki, tu, names_z):
+    """The lateral row of ``kxz`` made robust over ``vehicles`` at ``trim``'s point
+    (:func:`tools.design.multi_model.robust_row`), and the search's summary."""
+    from tools.design import multi_model as mm
+
+    models = [lin, *mm.lateral_models(vehicles, trim.wind_speed, trim.altitude, trim.pitch)]
+    names_anti = [names_z[i] for i in anti]
+
+    def decays_of(theta):
+        k = kxz.copy()
+        k[2, anti] = theta
+        _, kd_, kp_ = gains(k)
+        return np.array([mm.loop_decay_continuous(m, c, kd_, kp_, ki) for m in models])
+
+    def noise_of(theta):
+        return float(np.max(command_noise(tu.T[:, [2]] @ theta[None, :], names_anti)))
+
+    theta0 = kxz[2, anti].copy()
+    theta, info = mm.robust_row(theta0, decays_of, noise_of, noise_of(theta0),
+                                mm.model_weights(len(models)))  # fmt: skip
+    return theta, info
 
 
 def _design_from_gains(trim, lin, a, b, c, ad, bd, kx, kd, kp, ki, q, r, outputs, dt, ff):
