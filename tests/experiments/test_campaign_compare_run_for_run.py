@@ -113,3 +113,19 @@ def test_cli_bad_input_one_line_exit_2(tmp_path):
         assert r.returncode == 2, r.stderr
         assert len(lines) == 1 and needle in lines[0], r.stderr
     assert not (tmp_path / "out" / "compare.md").exists()
+
+
+def test_lines_held_growth_of_the_nominal_and_a_forward_centre_of_pressure():
+    """The nominal bat35 at 12.5 m/s, 10 deg, diverges with the lines held no faster than
+    the class bound 0.05 /s; its aerodynamic reference point 1.3 m forward (the
+    sensitivity study's +cp_dx, a destabilising moment arm for the lift) diverges faster
+    (the sensitivity table: unstable at every wind with the nominal gains)."""
+    from plant_sim.vehicle import load_vehicle
+    from tools.design.sensitivity import perturbed
+    from tools.experiments.campaign_compare import GROWTH_CLASSES, lines_held_growth
+
+    v = load_vehicle()
+    g0 = lines_held_growth(v, 12.5)
+    g1 = lines_held_growth(perturbed(v, "cp_dx", 1.337), 12.5)
+    assert g0 is not None and g0 <= GROWTH_CLASSES[0]
+    assert g1 > GROWTH_CLASSES[1]

@@ -16,6 +16,13 @@ firmware parameters each was given. This compares them on those paired runs:
   turbulence, the shear): the success rate in the lower and upper half of the input's
   drawn values, so that an input a design is fragile to stands out.
 
+* with ``--vehicles DIR`` (a campaign's ``vehicles/``, the true vehicle of each run): each
+  run's vehicle classed by how fast its motion diverges with the lines held
+  (:func:`lines_held_growth`: the largest real part of the plant's linearisation at the
+  run's wind, 150 m and 10 deg), and each design's success and losses per class: a vehicle
+  no more divergent than the nominal is one the controller should fly; one diverging at
+  0.5 /s is one no winch with a 0.8 s lag holds.
+
 It writes ``compare.md``, ``compare.json`` and ``compare.png`` (success per wind band, with
 the intervals). Campaigns whose draws differ are refused: the comparison would not be run
 for run.
@@ -40,6 +47,11 @@ from tools.json_out import json_ready
 #: must be the same in every compared campaign
 DRAWN = ("seed", "wind_mps", "turbulence_scale", "shear_exponent", "wind_from_deg",
          "gust_peak_mps", "gusts", "steps", "faults")  # fmt: skip
+#: the classes of :func:`lines_held_growth` (1/s, upper bounds; the nominal bat35 is at
+#: +0.01 to +0.044 /s over 4-25 m/s)
+GROWTH_CLASSES = (0.05, 0.2, 0.5, math.inf)
+#: the trim each run's vehicle is classed at (m, deg): the design altitude and pitch
+GROWTH_TRIM = (150.0, 10.0)
 #: the drawn inputs whose halves are compared (numbers; the vehicle's are added)
 SPLIT_INPUTS = ("wind_mps", "turbulence_scale", "shear_exponent")
 
@@ -174,6 +186,50 @@ def compare(named: dict[str, Path]) -> dict:
     return out
 
 
+def lines_held_growth(
+    vehicle, wind: float, altitude: float = GROWTH_TRIM[0], pitch_deg: float = GROWTH_TRIM[1]
+) -> float | None:
+    """The fastest growth (1/s; negative: every mode decays) of the plant linearised at the
+    trim, the winch commands zero (the lines held): None where there is no trim."""  # fmt: skip
+    from plant_sim.errors import TrimError
+    from plant_sim.trim import trim
+    from tools.design.linearise import linearise
+
+    try:
+        lin = linearise(trim(vehicle, float(wind), altitude, math.radians(pitch_deg)))
+    except TrimError:
+        return None
+    return float(np.max(np.linalg.eigvals(lin.A).real))
+
+
+def growth_classes(s: dict, tables: dict, index: list[int], vehicles: Path) -> list[dict]:
+    """Each design's success and losses per class of :func:`lines_held_growth` of the runs'
+    true vehicles (``vehicles/run_NNNNN.toml``)."""
+    from plant_sim.vehicle import load_vehicle
+
+    ref = tables[s["designs"][0]]
+    growth = {}
+    for i in index:
+        path = Path(vehicles) / f"run_{i:05d}.toml"
+        if not path.is_file():
+            raise CompareError(f"--vehicles: {path} not found (expected a campaign's vehicles/)")
+        growth[i] = lines_held_growth(load_vehicle(path), float(ref[i]["wind_mps"]))
+    out, lo = [], -math.inf
+    for hi in (*GROWTH_CLASSES, None):
+        if hi is None:
+            sel = [i for i in index if growth[i] is None]
+        else:
+            sel = [i for i in index if growth[i] is not None and lo < growth[i] <= hi]
+        row = {"growth_from": lo if hi is not None else None, "growth_to": hi, "runs": len(sel)}
+        for n, t in tables.items():
+            row[n] = {"ok": sum(t[i]["status"] == "ok" for i in sel),
+                      "lost": sum(_excursion(t[i]) > DEPARTED_ALT_M for i in sel)}  # fmt: skip
+        out.append(row)
+        if hi is not None:
+            lo = hi
+    return out
+
+
 def _pct(r: dict) -> str:
     if not r["runs"]:
         return "-"
@@ -221,6 +277,23 @@ def markdown(s: dict, command: str) -> str:
             f"| {h['input']} | {h['low'][0]:.4g} - {h['low'][1]:.4g} | "
             f"{h['high'][0]:.4g} - {h['high'][1]:.4g} | " + " | ".join(cells) + " |"
         )
+    if s.get("growth_classes"):
+        L += ["", "## By the true vehicle's divergence with the lines held "
+              f"(at the run's wind, {GROWTH_TRIM[0]:g} m, {GROWTH_TRIM[1]:g} deg)", "",
+              "| growth [1/s] | runs | " + " | ".join(f"{n} ok / lost" for n in names) + " |",
+              "|---|---|" + "---|" * len(names)]  # fmt: skip
+        for g in s["growth_classes"]:
+            if g["growth_to"] is None:
+                label = "no trim"
+            elif g["growth_from"] == -math.inf:
+                label = f"<= {g['growth_to']:g}"
+            else:
+                label = f"{g['growth_from']:g} - {g['growth_to']:g}"
+            L.append(
+                f"| {label} | {g['runs']} | "
+                + " | ".join(f"{g[n]['ok']} / {g[n]['lost']}" for n in names)
+                + " |"
+            )
     L += ["", f"Made by `{command}`", ""]
     return "\n".join(L)
 
@@ -267,9 +340,14 @@ def _handler(args) -> int:
     if len(named) != len(args.campaigns):
         raise CompareError("each campaign needs its own NAME")
     s = compare(named)
+    if args.vehicles:
+        index, tables = load_paired(named)
+        s["growth_classes"] = growth_classes(s, tables, index, Path(args.vehicles))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     command = "lta campaign-compare " + " ".join(f"{n}={d}" for n, d in named.items())
+    if args.vehicles:
+        command += f" --vehicles {args.vehicles}"
     command += f" --out {args.out}"
     (out / "compare.json").write_text(json.dumps(json_ready(s), indent=2) + "\n")
     (out / "compare.md").write_text(markdown(s, command))
@@ -288,8 +366,12 @@ def add_parser(subparsers):
     )
     p.add_argument("campaigns", nargs="+", type=_named, metavar="NAME=DIR",
                    help="a campaign's --out, named; at least two")  # fmt: skip
+    p.add_argument("--vehicles", default=None,
+                   help="a campaign's vehicles/ (each run's true vehicle): class the runs by "
+                   "its divergence with the lines held")  # fmt: skip
     p.add_argument("--out", required=True, help="where compare.md / .json / .png go")
     p.set_defaults(func=_handler)
 
 
-__all__ = ["CompareError", "add_parser", "compare", "load_paired", "markdown", "mcnemar_exact"]
+__all__ = ["CompareError", "add_parser", "compare", "growth_classes", "lines_held_growth",
+           "load_paired", "markdown", "mcnemar_exact"]  # fmt: skip
