@@ -107,3 +107,22 @@ def test_split_design_robust_over_its_samples_at_one_point():
     t, tu, sym, anti = ed.mode_transform(d0.state_names)
     k0, k1 = tu @ d0.extra["Kx"] @ t.T, tu @ d1.extra["Kx"] @ t.T
     np.testing.assert_allclose(k1[:2], k0[:2], rtol=0, atol=1e-12)
+
+
+def test_warm_start_is_searched_and_kept_when_best():
+    """Two optima: a model set whose cost is lowest at theta = +-1 (|theta| capped there by
+    the noise): started from the nominal row +0.1 the search finds +1; warm-started at -1
+    (the neighbouring point's answer) it keeps -1, the optimum nearer that point's."""
+    a = np.array([0.0, 0.6])
+
+    def decays(th):
+        return abs(float(th[0])) - a  # symmetric in theta: both signs stabilise alike
+
+    def noise(th):
+        return abs(float(th[0]))
+
+    cold, _ = mm.robust_row([0.1], decays, noise, 1.0, mm.model_weights(2), starts=(1.0,))
+    warm, info = mm.robust_row([0.1], decays, noise, 1.0, mm.model_weights(2), starts=(1.0,),
+                               warm=[-0.9])  # fmt: skip
+    assert cold[0] > 0.6 and warm[0] < -0.6
+    assert info["stable"] == 2

@@ -523,7 +523,7 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
         from tools.design.multi_model import sample_vehicles
 
         kw.setdefault("lateral_vehicles", sample_vehicles(vehicle))
-    grid = {}
+    grid, warm = {}, {}
     winds = [float(w) for w in winds]
     for iw, w in enumerate(winds):
         args = dict(point_tuning(float(w)))
@@ -546,7 +546,8 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
             # half-way, half the integral against a zero still near the origin. Keep it
             # here only if that blend decays (else it comes in one wind later).
             trial = {pd: split_lqi_design(trim(vehicle, w, altitude, math.radians(pd)), dt=dt,
-                                          **args) for pd in SPLIT_PITCHES}  # fmt: skip
+                                          lateral_warm=warm.get(pd), **args)
+                     for pd in SPLIT_PITCHES}  # fmt: skip
             lower = [grid[(pd, winds[iw - 1])] for pd in SPLIT_PITCHES]
             mid = 0.5 * (winds[iw - 1] + w)
             dec = _blend_decay(vehicle, lower + list(trial.values()), mid, altitude, dt)
@@ -582,7 +583,8 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
                 d = kept[pd]
             else:
                 tr = trim(vehicle, float(w), altitude, math.radians(pd))
-                d = split_lqi_design(tr, dt=dt, lin=linearise(tr), **args)
+                d = split_lqi_design(tr, dt=dt, lin=linearise(tr), lateral_warm=warm.get(pd),
+                                     **args)  # fmt: skip
             d.extra["roll_check"] = roll
             if not roll["keep"]:
                 d.extra["roll_left_out"] = dict(roll)
@@ -593,6 +595,7 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
         # 7.5 deg (6 m/s) and the weak lateral authority is tuned to each pitch.
         for pd, d in first.items():
             grid[(pd, w)] = d
+            warm[pd] = d.extra.get("lateral_row")  # lqi-split-mm: the next wind starts here
         if progress:
             progress(len(grid), len(winds) * len(SPLIT_PITCHES), w)
     return [grid[(pd, w)] for pd in SPLIT_PITCHES for w in winds]
@@ -818,6 +821,7 @@ def split_lqi_design(
     dt: float = DEFAULT_DT,
     lin: LinearModel | None = None,
     lateral_vehicles: list | None = None,
+    lateral_warm=None,
 ) -> Design:
     """The patents' decoupled structure as two LQ servos (US 9,187,165; US 11,230,391:
     altitude and pitch from the average and fore-aft tether rates, roll from the
@@ -845,8 +849,9 @@ def split_lqi_design(
       over which the lateral loop's state gain is then made robust
       (:func:`tools.design.multi_model.robust_row`: the soft minimum of the closed-loop
       decays over them and this trim's vehicle, at this trim's wind, altitude and pitch,
-      with this design's lateral command noise as a ceiling); ``extra["design"]`` is then
-      "lqi-split-mm".
+      with this design's lateral command noise as a ceiling), the search started also from
+      ``lateral_warm`` (the row of the schedule's point before); ``extra["design"]`` is
+      then "lqi-split-mm", ``extra["lateral_row"]`` the row.
 
     Returns
     -------
@@ -925,7 +930,7 @@ def split_lqi_design(
 
     if lateral_vehicles:
         kxz[2, anti], info["anti"]["multi_model"] = _robust_lateral(
-            lin, trim, lateral_vehicles, kxz, anti, gains, c, ki, tu, names_z
+            lin, trim, lateral_vehicles, kxz, anti, gains, c, ki, tu, names_z, lateral_warm
         )
     kx, kd, kp = gains(kxz)
     d = _design_from_gains(trim, lin, a, b, c, ad, bd, kx, kd, kp, ki, q, r, outputs, dt,
@@ -944,10 +949,12 @@ def split_lqi_design(
         Nu=nu,
         Kx=kx,
     )
+    if lateral_vehicles:
+        d.extra["lateral_row"] = kxz[2, anti].copy()
     return d
 
 
-def _robust_lateral(lin, trim, vehicles, kxz, anti, gains, c, ki, tu, names_z):
+def _robust_lateral(lin, trim, vehicles, kxz, anti, gains, c, ki, tu, names_z, warm=None):
     """The lateral row of ``kxz`` made robust over ``vehicles`` at ``trim``'s point
     (:func:`tools.design.multi_model.robust_row`), and the search's summary."""
     from tools.design import multi_model as mm
@@ -966,7 +973,7 @@ def _robust_lateral(lin, trim, vehicles, kxz, anti, gains, c, ki, tu, names_z):
 
     theta0 = kxz[2, anti].copy()
     theta, info = mm.robust_row(theta0, decays_of, noise_of, noise_of(theta0),
-                                mm.model_weights(len(models)))  # fmt: skip
+                                mm.model_weights(len(models)), warm=warm)  # fmt: skip
     return theta, info
 
 

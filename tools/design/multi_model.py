@@ -33,8 +33,10 @@ from scipy.optimize import minimize
 
 from plant_sim.errors import TrimError
 
-#: sampled vehicles a point's lateral gain is made robust over (the nominal besides)
-MM_VEHICLES = 30
+#: sampled vehicles a point's lateral gain is made robust over (the nominal besides); 30
+#: drawn at random left the 5 deg layer's gains fitted to them (65 of the example
+#: campaign's 99 benign vehicles stable against 80 with the nominal gains)
+MM_VEHICLES = 40
 #: their seed: the same seed, the same vehicles and the same gains
 MM_SEED = 2027
 #: the estimated numbers drawn, uniform over ``derived_ranges`` (the tether damping, the
@@ -74,6 +76,7 @@ def robust_row(
     nominal_min: float = MM_NOMINAL_MIN_DECAY,
     starts=(1.0, 0.3, 0.1),
     maxiter: int = 3000,
+    warm=None,
 ) -> tuple[np.ndarray, dict]:
     """The gain row maximising the soft minimum of the closed-loop decays over the models.
 
@@ -93,6 +96,12 @@ def robust_row(
         Each model's weight in :func:`soft_min_cost`.
     nominal_min : float
         The nominal's decay is kept at least this.
+    warm : (n,) array, optional
+        Another start, searched first: the row found at the schedule's point before (the
+        previous wind, the same pitch), so that neighbouring points end near each other and
+        the gains the firmware interpolates between them keep what each point has (a search
+        from the nominal row alone found unrelated optima at neighbouring winds, and the
+        interpolated gains lost the robustness of both).
 
     Returns
     -------
@@ -119,8 +128,11 @@ def robust_row(
         return cost + 100.0 * over + 100.0 * short
 
     best_x, best_f = theta0, penalised(theta0)
-    for s in starts:
-        r = minimize(penalised, s * theta0, method="Nelder-Mead",
+    points = [s * theta0 for s in starts]
+    if warm is not None:
+        points.insert(0, np.asarray(warm, float))
+    for x0 in points:
+        r = minimize(penalised, x0, method="Nelder-Mead",
                      options={"maxiter": maxiter, "xatol": 1e-6, "fatol": 1e-8})  # fmt: skip
         if r.fun < best_f:
             best_x, best_f = np.asarray(r.x, float), float(r.fun)
@@ -138,21 +150,26 @@ def robust_row(
 
 
 def sample_vehicles(vehicle, n: int = MM_VEHICLES, seed: int = MM_SEED) -> list:
-    """``n`` copies of ``vehicle`` with :data:`MM_PARAMS` drawn uniformly over their
-    :func:`~tools.design.sensitivity.derived_ranges` (numpy's ``default_rng(seed)``, the
-    numbers drawn in that order for each vehicle)."""
+    """``n`` copies of ``vehicle`` with :data:`MM_PARAMS` spread over their
+    :func:`~tools.design.sensitivity.derived_ranges` by a Latin hypercube (scipy's
+    ``qmc.LatinHypercube(d=4, seed=seed)``: each number's range cut into ``n`` equal
+    strata, one vehicle in each, where independent uniform draws leave gaps a few dozen
+    vehicles cannot afford)."""
     import copy
+
+    from scipy.stats import qmc
 
     from plant_sim.vehicle import parse_vehicle
     from tools.design.sensitivity import SECTIONS, derived_ranges
 
     ranges = derived_ranges(vehicle)
-    rng = np.random.default_rng(seed)
+    unit = qmc.LatinHypercube(d=len(MM_PARAMS), seed=seed).random(n)
     out = []
     for k in range(n):
         data = copy.deepcopy(vehicle.data)
-        for key in MM_PARAMS:
-            data[SECTIONS[key]][key] = float(rng.uniform(ranges[key].low, ranges[key].high))
+        for j, key in enumerate(MM_PARAMS):
+            lo, hi = ranges[key].low, ranges[key].high
+            data[SECTIONS[key]][key] = float(lo + (hi - lo) * unit[k, j])
         out.append(parse_vehicle(data, f"{vehicle.source} multi-model sample {k}"))
     return out
 
