@@ -848,7 +848,8 @@ def split_lqi_design(
     * ``lateral_vehicles``: other vehicles (:func:`tools.design.multi_model.sample_vehicles`)
       over which the lateral loop's state gain is then made robust
       (:func:`tools.design.multi_model.robust_row`: the soft minimum of the closed-loop
-      decays over them and this trim's vehicle, at this trim's wind, altitude and pitch,
+      decays over this trim's vehicle and those of them whose lines-held motion diverges
+      no faster than ``multi_model.MM_GROWTH_MAX``, at this trim's wind, altitude and pitch,
       with this design's lateral command noise as a ceiling), the search started also from
       ``lateral_warm`` (the row of the schedule's point before); ``extra["design"]`` is
       then "lqi-split-mm", ``extra["lateral_row"]`` the row.
@@ -959,7 +960,8 @@ def _robust_lateral(lin, trim, vehicles, kxz, anti, gains, c, ki, tu, names_z, w
     (:func:`tools.design.multi_model.robust_row`), and the search's summary."""
     from tools.design import multi_model as mm
 
-    models = [lin, *mm.lateral_models(vehicles, trim.wind_speed, trim.altitude, trim.pitch)]
+    models = [lin, *mm.lateral_models(vehicles, trim.wind_speed, trim.altitude, trim.pitch,
+                                      mm.MM_GROWTH_MAX)]  # fmt: skip
     names_anti = [names_z[i] for i in anti]
 
     def decays_of(theta):

@@ -49,6 +49,12 @@ MM_CAP = 0.05
 MM_GROWTH_WEIGHT = 10.0
 #: weight of the nominal vehicle among the models
 MM_NOMINAL_WEIGHT = 3.0
+#: the sampled vehicles a point is made robust over are those whose motion with the lines
+#: held diverges no faster than this (1/s) there: faster ones (a forward aerodynamic
+#: centre, a weak yaw stiffness: 0.2-1.4 /s) no winch with a 0.8 s lag holds, and with them
+#: in the set the search spent the gains on them (the 5 deg layer then held 70 of the
+#: example campaign's 99 benign vehicles, against 80 with the nominal gains)
+MM_GROWTH_MAX = 0.2
 #: the nominal's decay is kept at least this (1/s; the issue's 0.02 with a margin)
 MM_NOMINAL_MIN_DECAY = 0.025
 
@@ -174,18 +180,23 @@ def sample_vehicles(vehicle, n: int = MM_VEHICLES, seed: int = MM_SEED) -> list:
     return out
 
 
-def lateral_models(vehicles, wind: float, altitude: float, pitch: float) -> list:
+def lateral_models(
+    vehicles, wind: float, altitude: float, pitch: float, growth_max: float = np.inf
+) -> list:
     """The linear models of ``vehicles`` at one trim (wind m/s, altitude m, pitch rad); a
-    vehicle with no trim there is left out."""
+    vehicle with no trim there, or whose motion with the lines held grows faster than
+    ``growth_max`` (1/s: the largest real part of its A), is left out."""  # fmt: skip
     from plant_sim.trim import trim
     from tools.design.linearise import linearise
 
     out = []
     for v in vehicles:
         try:
-            out.append(linearise(trim(v, float(wind), float(altitude), float(pitch))))
+            lin = linearise(trim(v, float(wind), float(altitude), float(pitch)))
         except TrimError:
             continue
+        if np.max(np.linalg.eigvals(lin.A).real) <= growth_max:
+            out.append(lin)
     return out
 
 
@@ -207,6 +218,6 @@ def loop_decay_continuous(lin, c, kd, kp, ki) -> float:
 
 
 __all__ = [
-    "MM_PARAMS", "MM_SEED", "MM_VEHICLES", "lateral_models", "loop_decay_continuous",
-    "model_weights", "robust_row", "sample_vehicles", "soft_min_cost",
+    "MM_GROWTH_MAX", "MM_PARAMS", "MM_SEED", "MM_VEHICLES", "lateral_models",
+    "loop_decay_continuous", "model_weights", "robust_row", "sample_vehicles", "soft_min_cost",
 ]  # fmt: skip
