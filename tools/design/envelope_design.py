@@ -534,7 +534,13 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
         args.update(kw)
         kept = None
         roll = roll_integral_check(vehicle, w, altitude, SPLIT_PITCHES)
-        if w >= roll_out_from:
+        if "lateral_vehicles" in args:
+            # lqi-split-mm: the lateral loop made robust is a state feedback at every wind.
+            # With the roll integral kept where the check allows (12.5 m/s), the nominal's
+            # loop decayed at 0.003 /s at 12.75 m/s and 0.011 /s at 17.1 m/s, between
+            # points with and without it (the first form, results/campaign/README.md).
+            roll = dict(roll, keep=False, multi_model=True)
+        elif w >= roll_out_from:
             # As the paper's schedule (ROLL_OUT_FROM's drive-stall losses), and flown: with
             # the roll integral at 17.5-25 m/s, scale-1 Dryden, seeds 1-2, 10 min, the
             # shroud rolled to 21 / 35 deg (17.5 / 25 m/s, seed 1) and rolled over (25 m/s,
@@ -557,7 +563,9 @@ def _split_schedule(vehicle, winds, design, altitude, dt, progress, **kw) -> lis
                 kept = trial  # the layers as they will be flown: not designed twice
         if not roll["keep"]:
             args["roll_integral"] = False
-            if "wind_from_mps" in roll:
+            if roll.get("multi_model"):
+                where = "the multi-model lateral loop is a state feedback at every wind"
+            elif "wind_from_mps" in roll:
                 where = f"left out from {roll['wind_from_mps']:g} m/s on, as the paper's schedule"
             elif "blend_decay_per_s" in roll:
                 where = (
