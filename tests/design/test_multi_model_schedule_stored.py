@@ -1,0 +1,54 @@
+"""The stored lqi-split-mm schedule (tools/design/results/compare/gains/lqi-split-mm.parm),
+checked on the linear plant independently of the search that made it: the nominal loop
+decays at >= 0.02 /s (the issue's target) at the points and half-way between them, and
+benign vehicles of the example campaign (tools/experiments/results/campaign/kept/vehicles)
+that lqi-split's gains destabilise are held by it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from firmware.gain_schedule import GainSchedule
+from firmware.parameters import read_parm
+from plant_sim.vehicle import load_vehicle
+from tools.design.envelope_design import interpolated_decay
+
+REPO = Path(__file__).resolve().parents[2]
+GAINS = REPO / "tools" / "design" / "results" / "compare" / "gains"
+VEHICLES = REPO / "tools" / "experiments" / "results" / "campaign" / "kept" / "vehicles"
+
+
+def _wind(run: int) -> float:
+    import csv
+
+    with (VEHICLES.parent / "runs.csv").open() as f:
+        for r in csv.DictReader(f):
+            if int(r["index"]) == run:
+                return float(r["wind_mps"])
+    raise AssertionError(run)
+
+
+@pytest.mark.parametrize("wind", [4.0, 7.75, 10.25, 13.75, 18.75, 25.0])
+def test_nominal_decays_at_points_and_between(wind):
+    s = GainSchedule(read_parm(GAINS / "lqi-split-mm.parm"))
+    v = load_vehicle()
+    for pitch in (5.0, 6.25, 7.5, 8.75, 10.0):
+        assert interpolated_decay(s, v, wind, pitch, 150.0, 0.01) >= 0.02, (wind, pitch)
+
+
+#: benign vehicles (lines-held growth <= 0.05 /s) that lqi-split's interpolated gains leave
+#: unstable at 10 deg at their run's wind (campaign README)
+RUNS = (5, 16, 32, 41)
+
+
+@pytest.mark.parametrize("run", RUNS)
+def test_benign_vehicles_lqi_split_loses_are_held(run):
+    v = load_vehicle(VEHICLES / f"run_{run:05d}.toml")
+    w = _wind(run)
+    base = GainSchedule(read_parm(GAINS / "lqi-split.parm"))
+    mm = GainSchedule(read_parm(GAINS / "lqi-split-mm.parm"))
+    assert interpolated_decay(base, v, w, 10.0, 150.0, 0.01) < 0.0
+    for pitch in (5.0, 7.5, 10.0):
+        assert interpolated_decay(mm, v, w, pitch, 150.0, 0.01) > 0.0, pitch
