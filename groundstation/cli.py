@@ -127,9 +127,13 @@ def _status(v: Vehicle, args) -> int:
     from .watch import render
 
     # every stream the snapshot shows, once (they are sent in different ticks of the
-    # vehicle's: SYS_STATUS in does not mean the named values are)
+    # vehicle's: SYS_STATUS in does not mean the named values are), and the set-point and
+    # target values themselves: one NAMED_VALUE_FLOAT is not all of them (a rig slowed by
+    # load sent a status with the 2 Hz target not yet heard)
     shown = ("SYS_STATUS", "ATTITUDE", "NAMED_VALUE_FLOAT")
-    v.wait(lambda: all(v.tm.get(kind) is not None for kind in shown), 3.0)
+    named = ("SP_ALT", "TGT_ALT")
+    v.wait(lambda: all(v.tm.get(kind) is not None for kind in shown)
+           and all(n in v.named_values for n in named), 3.0)  # fmt: skip
     v.pump(0.3)
     snap = v.snapshot()
     print(json.dumps(snap, indent=2) if args.json else render(snap))
