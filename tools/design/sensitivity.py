@@ -76,7 +76,7 @@ from plant_sim.added_mass import equivalent_spheroid, lamb_coefficients
 from plant_sim.errors import PlantError, TrimError
 from plant_sim.trim import trim
 from plant_sim.vehicle import Vehicle, load_vehicle, parse_vehicle
-from tools.cli_args import positive_float
+from tools.cli_args import nonnegative_int, positive_float
 from tools.design.control_design import (
     DesignError,
     augmented_continuous,
@@ -615,22 +615,10 @@ def run(args) -> int:
 
 
 def _points(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 3, got {text!r}") from None
+    """A whole number >= 3 (argparse type): the points of a range."""
+    v = nonnegative_int(text)
     if v < 3:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 3, got {text!r}")
-    return v
-
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 3, got {text!r}")
     return v
 
 
@@ -659,7 +647,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="winds of the schedule to check, m/s (4-25)",
     )
     p.add_argument(
-        "--max-flights", type=_count, default=40, help="most nonlinear flights (default 40)"
+        "--max-flights",
+        type=nonnegative_int,
+        default=40,
+        help="most nonlinear flights (default 40)",
     )
     p.add_argument("--no-fly", action="store_true", help="linear screen only")
     p.set_defaults(func=run)
