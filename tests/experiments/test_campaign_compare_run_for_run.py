@@ -129,3 +129,12 @@ def test_lines_held_growth_of_the_nominal_and_a_forward_centre_of_pressure():
     g1 = lines_held_growth(perturbed(v, "cp_dx", 1.337), 12.5)
     assert g0 is not None and g0 <= GROWTH_CLASSES[0]
     assert g1 > GROWTH_CLASSES[1]
+
+
+def test_wind_band_edges():
+    """Bands [a, b), the last closed: 8 m/s is the second band, 25 the last, 3.9 none."""
+    from tools.experiments.campaign_report import WIND_BANDS, wind_band
+
+    assert wind_band(4.0) == 0 and wind_band(7.999) == 0 and wind_band(8.0) == 1
+    assert wind_band(25.0) == len(WIND_BANDS) - 2
+    assert wind_band(3.9) is None and wind_band(25.1) is None

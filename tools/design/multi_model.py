@@ -195,9 +195,16 @@ def lateral_models(
             lin = linearise(trim(v, float(wind), float(altitude), float(pitch)))
         except TrimError:
             continue
-        if np.max(np.linalg.eigvals(lin.A).real) <= growth_max:
+        if growth_rate(lin) <= growth_max:
             out.append(lin)
     return out
+
+
+def growth_rate(lin) -> float:
+    """The fastest growth (1/s) of a linear model's motion with its inputs held (the winch
+    commands zero: the lines held): the largest real part of its A (negative: every mode
+    decays)."""
+    return float(np.max(np.linalg.eigvals(lin.A).real))
 
 
 def model_weights(n_models: int) -> np.ndarray:
@@ -210,7 +217,7 @@ def model_weights(n_models: int) -> np.ndarray:
 
 def loop_decay_continuous(lin, c, kd, kp, ki) -> float:
     """The slowest decay (1/s) of the continuous loop of ``lin`` with the firmware's
-    gains (negative: growing), as :func:`tools.design.sensitivity.loop_decay`'s first."""
+    gains (negative: growing); the first of :func:`tools.design.sensitivity.loop_decay`."""
     from tools.design.control_design import augmented_continuous
 
     a_aug, _ = augmented_continuous(lin.A, lin.B, c, kd, kp, ki)
@@ -218,6 +225,6 @@ def loop_decay_continuous(lin, c, kd, kp, ki) -> float:
 
 
 __all__ = [
-    "MM_GROWTH_MAX", "MM_PARAMS", "MM_SEED", "MM_VEHICLES", "lateral_models",
+    "MM_GROWTH_MAX", "MM_PARAMS", "MM_SEED", "MM_VEHICLES", "growth_rate", "lateral_models",
     "loop_decay_continuous", "model_weights", "robust_row", "sample_vehicles", "soft_min_cost",
 ]  # fmt: skip

@@ -79,11 +79,11 @@ from plant_sim.vehicle import Vehicle, load_vehicle, parse_vehicle
 from tools.cli_args import nonnegative_int, positive_float
 from tools.design.control_design import (
     DesignError,
-    augmented_continuous,
     augmented_discrete,
     discretise,
 )
 from tools.design.linearise import linearise
+from tools.design.multi_model import loop_decay_continuous
 from tools.design.nonlinear_check import StepScenario, closed_loop_linear, closed_loop_nonlinear
 from tools.design.paper import DESIGN_ALTITUDE, DESIGN_PITCH, judge
 from tools.design.schedule_builder import DEFAULT_WINDS, build_schedule
@@ -273,10 +273,9 @@ def loop_decay(lin, d) -> tuple[float, float]:
     """Slowest decay rates (1/s) of the continuous and the discrete loop of the linear plant
     ``lin`` closed with the gains of design ``d`` (negative: a growing mode)."""
     c = lin.C[lin.output_rows(d.output_names)]
-    a_aug, _ = augmented_continuous(lin.A, lin.B, c, d.K, d.Kp, d.Ki)
+    cont = loop_decay_continuous(lin, c, d.K, d.Kp, d.Ki)
     ad, bd = discretise(lin, d.dt)
     phi, _ = augmented_discrete(ad, bd, c, d.Kd, d.Kp, d.Ki, d.dt)
-    cont = -float(np.max(np.linalg.eigvals(a_aug).real))
     disc = -float(np.log(np.max(np.abs(np.linalg.eigvals(phi))))) / d.dt
     return cont, disc
 

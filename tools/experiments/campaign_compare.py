@@ -38,22 +38,19 @@ from pathlib import Path
 import numpy as np
 
 from tools.cli_args import UsageError
-from tools.experiments.campaign import RUNS_CSV, load_table
-from tools.experiments.campaign_report import REASONS, WIND_BANDS, wilson
+from tools.experiments.campaign import METRIC_COLUMNS, RUNS_CSV, WALL_COLUMN, load_table
+from tools.experiments.campaign_report import REASONS, WIND_BANDS, cell_number, wilson, wind_band
 from tools.experiments.turbulence import DEPARTED_ALT_M
 from tools.json_out import json_ready
 
-#: the columns a run's conditions are drawn into (beside the ``vehicle.*`` ones), which
-#: must be the same in every compared campaign
-DRAWN = ("seed", "wind_mps", "turbulence_scale", "shear_exponent", "wind_from_deg",
-         "gust_peak_mps", "gusts", "steps", "faults")  # fmt: skip
+#: the columns of a campaign's table that are not its run's draws (the draws are the rest:
+#: the campaign's own input columns, which depend on its file)
+NOT_DRAWN = ("index", *METRIC_COLUMNS, WALL_COLUMN)
 #: the classes of :func:`lines_held_growth` (1/s, upper bounds; the nominal bat35 is at
 #: +0.01 to +0.044 /s over 4-25 m/s)
 GROWTH_CLASSES = (0.05, 0.2, 0.5, math.inf)
 #: the trim each run's vehicle is classed at (m, deg): the design altitude and pitch
 GROWTH_TRIM = (150.0, 10.0)
-#: the drawn inputs whose halves are compared (numbers; the vehicle's are added)
-SPLIT_INPUTS = ("wind_mps", "turbulence_scale", "shear_exponent")
 
 
 class CompareError(UsageError):
@@ -86,7 +83,7 @@ def load_paired(named: dict[str, Path]) -> tuple[list[int], dict[str, dict[int, 
         raise CompareError("the campaigns have no finished run in common")
     first, *rest = named
     ref = tables[first]
-    cols = [c for c in ref[common[0]] if c in DRAWN or c.startswith("vehicle.")]
+    cols = drawn_columns(ref[common[0]])
     for name in rest:
         for i in common:
             for c in cols:
@@ -103,23 +100,20 @@ def _rate(ok: int, n: int) -> dict:
     return {"ok": ok, "runs": n, "rate": ok / n if n else math.nan, "rate_95": [lo, hi]}
 
 
-def _excursion(row: dict) -> float:
-    """A run's altitude excursion, m (a run that did not fly: none)."""
-    try:
-        return float(row["altitude_excursion_m"])
-    except (KeyError, ValueError):
-        return float("nan")
+def drawn_columns(row: dict) -> list[str]:
+    """The columns of a table row that hold its run's draws."""
+    return [c for c in row if c not in NOT_DRAWN]
 
 
-def _band_of(w: float) -> int | None:
-    for j, (a, b) in enumerate(zip(WIND_BANDS[:-1], WIND_BANDS[1:], strict=True)):
-        if a <= w < b or (b == WIND_BANDS[-1] and w == b):
-            return j
-    return None
+def _lost(row: dict) -> bool:
+    """Whether a run was lost: its altitude excursion beyond :data:`DEPARTED_ALT_M`."""
+    return cell_number(row.get("altitude_excursion_m")) > DEPARTED_ALT_M
 
 
-def compare(named: dict[str, Path]) -> dict:
-    """The comparison of the campaigns ``named`` (name -> ``--out``), in that order."""
+def compare(named: dict[str, Path], vehicles: Path | None = None) -> dict:
+    """The comparison of the campaigns ``named`` (name -> ``--out``), in that order; with
+    ``vehicles`` (a campaign's ``vehicles/``) the runs classed by their true vehicle's
+    :func:`lines_held_growth` too (``growth_classes``)."""
     if len(named) < 2:
         raise CompareError("expected at least two campaigns, NAME=DIR each")
     index, tables = load_paired(named)
@@ -131,11 +125,11 @@ def compare(named: dict[str, Path]) -> dict:
         "dirs": {n: str(d) for n, d in named.items()},
     }
     out["success"] = {n: _rate(sum(ok[n].values()), len(index)) for n in named}
-    lost = {n: {i: _excursion(t[i]) > DEPARTED_ALT_M for i in index} for n, t in tables.items()}
+    lost = {n: {i: _lost(t[i]) for i in index} for n, t in tables.items()}
     out["lost"] = {n: _rate(sum(lost[n].values()), len(index)) for n in named}
     bands = []
     for j, (a, b) in enumerate(zip(WIND_BANDS[:-1], WIND_BANDS[1:], strict=True)):
-        sel = [i for i in index if _band_of(float(ref[i]["wind_mps"])) == j]
+        sel = [i for i in index if wind_band(cell_number(ref[i]["wind_mps"])) == j]
         bands.append(
             {
                 "wind_from": a,
@@ -168,10 +162,10 @@ def compare(named: dict[str, Path]) -> dict:
                     counts[kind] += 1
         reasons[n] = counts
     out["failure_reasons"] = reasons
-    inputs = [c for c in ref[index[0]] if c in SPLIT_INPUTS or c.startswith("vehicle.")]
+    inputs = [c for c in drawn_columns(ref[index[0]]) if c != "seed"]
     halves = []
     for c in inputs:
-        vals = np.array([float(ref[i][c]) for i in index])
+        vals = np.array([cell_number(ref[i][c]) for i in index])
         if not np.all(np.isfinite(vals)) or np.ptp(vals) == 0:
             continue
         median = float(np.median(vals))
@@ -183,6 +177,8 @@ def compare(named: dict[str, Path]) -> dict:
                               "high": _rate(sum(ok[n][i] for i in high), len(high))}
                           for n in named}})  # fmt: skip
     out["input_halves"] = halves
+    if vehicles is not None:
+        out["growth_classes"] = growth_classes(tables, index, Path(vehicles))
     return out
 
 
@@ -194,20 +190,22 @@ def lines_held_growth(
     from plant_sim.errors import TrimError
     from plant_sim.trim import trim
     from tools.design.linearise import linearise
+    from tools.design.multi_model import growth_rate
 
     try:
         lin = linearise(trim(vehicle, float(wind), altitude, math.radians(pitch_deg)))
     except TrimError:
         return None
-    return float(np.max(np.linalg.eigvals(lin.A).real))
+    return growth_rate(lin)
 
 
-def growth_classes(s: dict, tables: dict, index: list[int], vehicles: Path) -> list[dict]:
-    """Each design's success and losses per class of :func:`lines_held_growth` of the runs'
-    true vehicles (``vehicles/run_NNNNN.toml``)."""
+def growth_classes(tables: dict, index: list[int], vehicles: Path) -> list[dict]:
+    """Each design's success and losses (``tables``: name -> run -> row, the first the
+    reference for the winds) per class of :func:`lines_held_growth` of the runs' true
+    vehicles (``vehicles/run_NNNNN.toml``)."""
     from plant_sim.vehicle import load_vehicle
 
-    ref = tables[s["designs"][0]]
+    ref = next(iter(tables.values()))
     growth = {}
     for i in index:
         path = Path(vehicles) / f"run_{i:05d}.toml"
@@ -223,7 +221,7 @@ def growth_classes(s: dict, tables: dict, index: list[int], vehicles: Path) -> l
         row = {"growth_from": lo if hi is not None else None, "growth_to": hi, "runs": len(sel)}
         for n, t in tables.items():
             row[n] = {"ok": sum(t[i]["status"] == "ok" for i in sel),
-                      "lost": sum(_excursion(t[i]) > DEPARTED_ALT_M for i in sel)}  # fmt: skip
+                      "lost": sum(_lost(t[i]) for i in sel)}  # fmt: skip
         out.append(row)
         if hi is not None:
             lo = hi
@@ -339,10 +337,7 @@ def _handler(args) -> int:
     named = dict(args.campaigns)
     if len(named) != len(args.campaigns):
         raise CompareError("each campaign needs its own NAME")
-    s = compare(named)
-    if args.vehicles:
-        index, tables = load_paired(named)
-        s["growth_classes"] = growth_classes(s, tables, index, Path(args.vehicles))
+    s = compare(named, args.vehicles)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     command = "lta campaign-compare " + " ".join(f"{n}={d}" for n, d in named.items())

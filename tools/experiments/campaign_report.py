@@ -32,11 +32,21 @@ N_WORST = 10
 REASONS = ("slack tether", "tension", "altitude excursion", "settling")
 
 
-def _f(v: str) -> float:
+def cell_number(v: str) -> float:
+    """A table cell as a number (NaN for an empty or non-numeric cell)."""
     try:
         return float(v)
     except (TypeError, ValueError):
         return math.nan
+
+
+def wind_band(w: float) -> int | None:
+    """The index of the :data:`WIND_BANDS` band holding wind ``w`` (m/s; each band
+    [a, b), the last [a, b]), or None outside them."""
+    for j, (a, b) in enumerate(zip(WIND_BANDS[:-1], WIND_BANDS[1:], strict=True)):
+        if a <= w < b or (b == WIND_BANDS[-1] and w == b):
+            return j
+    return None
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -53,11 +63,11 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 def severity(r: dict, success: dict) -> float:
     """How bad a finished run was: the largest of excursion / band and peak tension /
     limit (1 is the success boundary); 2 more for a slack tether."""
-    wl = _f(r["tension_max_N"]) + _f(r["tension_margin_N"])
+    wl = cell_number(r["tension_max_N"]) + cell_number(r["tension_margin_N"])
     limit = success["max_tension_fraction"] * wl
     s = max(
-        _f(r["altitude_excursion_m"]) / max(success["altitude_band"], 1e-9),
-        _f(r["tension_max_N"]) / limit if limit > 0 else 0.0,
+        cell_number(r["altitude_excursion_m"]) / max(success["altitude_band"], 1e-9),
+        cell_number(r["tension_max_N"]) / limit if limit > 0 else 0.0,
     )
     if r["slack"] == "true" and not success["allow_slack"]:
         s += 2.0
@@ -86,7 +96,9 @@ def summarise(campaign, rows: list[dict], n: int, out: Path) -> dict:
     ok = counts.get("ok", 0)
     flown = [r for r in rows if r["status"] != "error"]
     lo, hi = wilson(ok, total)
-    dists = {k: _stats(np.array([_f(r[k]) for r in flown], float)) for k, _, _ in DIST_METRICS}
+    dists = {
+        k: _stats(np.array([cell_number(r[k]) for r in flown], float)) for k, _, _ in DIST_METRICS
+    }
     reasons = Counter()
     for r in flown:
         for part in filter(None, r["reason"].split("; ")):
@@ -94,12 +106,11 @@ def summarise(campaign, rows: list[dict], n: int, out: Path) -> dict:
             reasons[kind] += 1
     errors = Counter(r["error"].split(":")[0] for r in rows if r["status"] == "error")
     bands = []
-    for a, b in zip(WIND_BANDS[:-1], WIND_BANDS[1:], strict=True):
-        last = b == WIND_BANDS[-1]
-        sel = [r for r in rows if a <= _f(r["wind_mps"]) < b or (last and _f(r["wind_mps"]) == b)]
+    for j, (a, b) in enumerate(zip(WIND_BANDS[:-1], WIND_BANDS[1:], strict=True)):
+        sel = [r for r in rows if wind_band(cell_number(r["wind_mps"])) == j]
         fl = [r for r in sel if r["status"] != "error"]
-        exc = [_f(r["altitude_excursion_m"]) for r in fl]
-        mar = [_f(r["tension_margin_frac"]) for r in fl]
+        exc = [cell_number(r["altitude_excursion_m"]) for r in fl]
+        mar = [cell_number(r["tension_margin_frac"]) for r in fl]
         bands.append(
             {
                 "wind_from": a,
@@ -117,10 +128,10 @@ def summarise(campaign, rows: list[dict], n: int, out: Path) -> dict:
             "index": int(r["index"]),
             "status": r["status"],
             "severity": severity(r, campaign.success),
-            "wind_mps": _f(r["wind_mps"]),
-            "altitude_excursion_m": _f(r["altitude_excursion_m"]),
-            "tension_max_N": _f(r["tension_max_N"]),
-            "tension_min_N": _f(r["tension_min_N"]),
+            "wind_mps": cell_number(r["wind_mps"]),
+            "altitude_excursion_m": cell_number(r["altitude_excursion_m"]),
+            "tension_max_N": cell_number(r["tension_max_N"]),
+            "tension_min_N": cell_number(r["tension_min_N"]),
             "reason": r["reason"],
             "command": campaign.rerun_command(out, int(r["index"])),
         }
@@ -129,7 +140,7 @@ def summarise(campaign, rows: list[dict], n: int, out: Path) -> dict:
     err_rows = [
         {
             "index": int(r["index"]),
-            "wind_mps": _f(r["wind_mps"]),
+            "wind_mps": cell_number(r["wind_mps"]),
             "error": r["error"],
             "command": campaign.rerun_command(out, int(r["index"])),
         }
@@ -168,7 +179,7 @@ def plot_report(rows: list[dict], out: Path, success: dict) -> list[str]:
     colour = {"ok": "tab:green", "failed": "tab:red"}
     fig, ax = plt.subplots(2, 3, figsize=(13, 7))
     for a, (k, label, unit) in zip(ax.ravel(), DIST_METRICS, strict=True):
-        x = np.array([_f(r[k]) for r in flown], float)
+        x = np.array([cell_number(r[k]) for r in flown], float)
         fin = x[np.isfinite(x)]
         if len(fin):
             a.hist(fin, bins=min(30, max(5, len(fin) // 3)), color="tab:blue", alpha=0.8)
@@ -185,14 +196,18 @@ def plot_report(rows: list[dict], out: Path, success: dict) -> list[str]:
     fig, ax = plt.subplots(1, 2, figsize=(13, 5))
     for status, c in colour.items():
         sel = [r for r in flown if r["status"] == status]
-        w = [_f(r["wind_mps"]) for r in sel]
-        ax[0].scatter(w, [_f(r["altitude_excursion_m"]) for r in sel], s=14, c=c, label=status)
-        ax[1].scatter(w, [_f(r["tension_margin_frac"]) * 100 for r in sel], s=14, c=c, label=status)
+        w = [cell_number(r["wind_mps"]) for r in sel]
+        ax[0].scatter(
+            w, [cell_number(r["altitude_excursion_m"]) for r in sel], s=14, c=c, label=status
+        )
+        ax[1].scatter(
+            w, [cell_number(r["tension_margin_frac"]) * 100 for r in sel], s=14, c=c, label=status
+        )
     errs = [r for r in rows if r["status"] == "error"]
     if errs:
         for a in ax:
-            a.scatter([_f(r["wind_mps"]) for r in errs], [0.0] * len(errs), marker="x", c="k",
-                      label="error (did not fly)")  # fmt: skip
+            a.scatter([cell_number(r["wind_mps"]) for r in errs], [0.0] * len(errs),
+                      marker="x", c="k", label="error (did not fly)")  # fmt: skip
     ax[0].axhline(success["altitude_band"], color="grey", ls="--", lw=1, label="success band")
     ax[1].axhline((1 - success["max_tension_fraction"]) * 100, color="grey", ls="--", lw=1,
                   label="tension limit")  # fmt: skip
