@@ -53,6 +53,7 @@ from .log_text import decimals_of, format_rows
 from .mavlink.contract import HOLD, MANUAL, MODE_NAMES, RECOVER, STANDBY, TRACK
 from .parameters import ParameterError, ParamStore
 from .predictive_governor import PredictiveGovernor
+from .realtime_priority import realtime_policy
 from .schedule_follower import SCHEDULE_PERIOD, ScheduleFollower
 from .scheduler import Scheduler, Task
 from .setpoint_shaping import shaped_step, shaping_at
@@ -210,6 +211,7 @@ class FlightController:
         self.pointer = TurntablePointer(params)
         self.wind_dir_raw = None  # deg, the anemometer's last direction (from)
         self.now_us = 0
+        self.scheduler_policy = "lockstep"  # the real-time loop's OS policy, once it runs
         self.last_counter = None
         self.counters = Counters()
         self.loop_delay_s = loop_delay_s
@@ -1401,8 +1403,14 @@ class FlightController:
             self.on_frame(msg)
 
     def run_realtime(self, stop=lambda: False, duration_s: float | None = None) -> None:
-        """Paced by the monotonic clock; missed deadlines are counted by the scheduler."""
-        with self.collector_in_task_table():
+        """Paced by the monotonic clock; missed deadlines are counted by the scheduler.
+        The process runs under ``SCHED_FIFO`` at ``SCHED_RT_PRIO`` meanwhile
+        (:mod:`firmware.realtime_priority`), as ArduPilot's Linux main loop does."""
+        with (
+            realtime_policy(self.p["SCHED_RT_PRIO"], self.event) as policy,
+            self.collector_in_task_table(),
+        ):
+            self.scheduler_policy = policy
             self._serve_realtime(stop, duration_s)
 
     def _wait_for_first_frame(self, stop) -> None:
@@ -1461,7 +1469,7 @@ class FlightController:
             "out_of_range": c.out_of_range,
             "frozen_frames": c.frozen_frames,
             "failsafes": self.fs.status(),
-            "scheduler": self.scheduler.report(),
+            "scheduler": {**self.scheduler.report(), "policy": self.scheduler_policy},
             "events": [(t * 1e-6, s, m) for t, s, m in c.events],
         }
         if self.mavlink is not None:

@@ -80,6 +80,17 @@ def _base_definitions() -> list[ParamDef]:
         # ArduPilot's setup waits for its IMU), so a plant still starting on the same
         # machine does not take the core from the first ticks; 0 starts at once.
         d("SCHED_BOOT_WAIT", 10.0, 0.0, 60.0, "s", "real time: longest wait for a first frame"),
+        # ArduPilot's Linux main loop runs SCHED_FIFO 12: above the time-shared processes
+        # (the plant's, on a shared machine) that preempted a task past its budget
+        d(
+            "SCHED_RT_PRIO",
+            12,
+            0,
+            99,
+            "",
+            "real time: SCHED_FIFO priority (0: time-shared)",
+            integer=True,
+        ),  # fmt: skip
         # 0 refuses any roll set-point but level; the gains stay as designed (zeroing their roll
         # columns would take part of the roll state feedback out of an LQ servo's split Kd).
         d("CTL_ENABLE_ROLL", 1, 0, 1, "", "accept roll set-points other than level", integer=True),

@@ -54,6 +54,19 @@ def test_nominal_floor_is_never_given_up():
     assert theta[0] == pytest.approx(0.075, abs=2e-3)
 
 
+def test_a_further_ceiling_binds_as_the_noise_does():
+    # as the noise case with the noise loose: a gust ceiling 0.4 on |theta| binds instead
+    decays = _scalar_models([0.0, 0.3, 0.6])
+    theta, info = mm.robust_row([0.1], decays, lambda th: 0.0 * th[0] + 1e-3, 1.0,
+                                mm.model_weights(3),
+                                ceilings=[("gust", lambda th: abs(float(th[0])), 0.4)])  # fmt: skip
+    assert theta[0] == pytest.approx(0.4, abs=2e-3)
+    assert info["gust0"] == pytest.approx(0.1) and info["gust"] <= 0.4 * (1 + 1e-9)
+    with pytest.raises(ValueError, match=r"ceilings\['gust'\]: expected a limit > 0"):
+        mm.robust_row([0.1], decays, lambda th: 1e-3, 1.0, mm.model_weights(3),
+                      ceilings=[("gust", lambda th: 0.0, 0.0)])  # fmt: skip
+
+
 def test_soft_min_cost_by_hand():
     # decays 0.1 (capped to 0.05), 0.02, -0.01 (x10: -0.1); weights 3, 1, 1
     c = mm.soft_min_cost(np.array([0.1, 0.02, -0.01]), np.array([3.0, 1.0, 1.0]))

@@ -858,7 +858,8 @@ def split_lqi_design(
       (:func:`tools.design.multi_model.robust_row`: the soft minimum of the closed-loop
       decays over this trim's vehicle and those of them whose lines-held motion diverges
       no faster than ``multi_model.MM_GROWTH_MAX``, at this trim's wind, altitude and pitch,
-      with this design's lateral command noise as a ceiling), the search started also from
+      with this design's lateral command noise and its RMS roll in the Dryden cross gust,
+      :func:`~tools.design.multi_model.gust_roll_rms`, as ceilings), the search started also from
       ``lateral_warm`` (the row of the schedule's point before); ``extra["design"]`` is
       then "lqi-split-mm", ``extra["lateral_row"]`` the row.
 
@@ -981,9 +982,24 @@ def _robust_lateral(lin, trim, vehicles, kxz, anti, gains, c, ki, tu, names_z, w
     def noise_of(theta):
         return float(np.max(command_noise(tu.T[:, [2]] @ theta[None, :], names_anti)))
 
+    b_v, b_vdot = mm.lateral_gust_inputs(trim)
+    tau = mm.gust_time_constant(trim)
+    roll_row = lin.C[lin.output_rows(["roll"])[0]]
+
+    def gust_of(theta):
+        k = kxz.copy()
+        k[2, anti] = theta
+        _, kd_, kp_ = gains(k)
+        a_aug, _ = augmented_continuous(lin.A, lin.B, c, kd_, kp_, ki)
+        return mm.gust_roll_rms(a_aug, b_v, b_vdot, roll_row, tau)
+
     theta0 = kxz[2, anti].copy()
+    # the nominal's roll in the cross gust no larger than the nominal design's: a search
+    # for decay alone found rows that held more vehicles and rolled the nominal over in
+    # turbulence (the example campaign's README, "lqi-split-mm", v3)
     theta, info = mm.robust_row(theta0, decays_of, noise_of, noise_of(theta0),
-                                mm.model_weights(len(models)), warm=warm)  # fmt: skip
+                                mm.model_weights(len(models)), warm=warm,
+                                ceilings=[("gust_roll", gust_of, gust_of(theta0))])  # fmt: skip
     return theta, info
 
 

@@ -17,7 +17,9 @@ simultaneous stabilisation designs of Ackermann's *Robust Control*, ch. 3): the 
 loop's state gain (one row: the aft left-right input, over the antisymmetric states) is
 chosen to maximise a soft minimum of the closed-loop decay over a set of vehicles sampled
 from those ranges, the nominal among them, with the nominal's own sensor-noise command as
-a ceiling (so the gains are no noisier on the winches than the design they replace). The
+a ceiling (so the gains are no noisier on the winches than the design they replace), and
+the nominal's RMS roll in the Dryden gust across the wind as another (:func:`gust_roll_rms`:
+a search for decay alone held more vehicles and rolled the nominal over in turbulence). The
 longitudinal loop, the integrators and the feed-forward are the nominal design's.
 
 :func:`robust_row` is the algorithm alone (arrays and callables in, a row out), tested
@@ -83,6 +85,7 @@ def robust_row(
     starts=(1.0, 0.3, 0.1),
     maxiter: int = 3000,
     warm=None,
+    ceilings=(),
 ) -> tuple[np.ndarray, dict]:
     """The gain row maximising the soft minimum of the closed-loop decays over the models.
 
@@ -108,6 +111,10 @@ def robust_row(
         the gains the firmware interpolates between them keep what each point has (a search
         from the nominal row alone found unrelated optima at neighbouring winds, and the
         interpolated gains lost the robustness of both).
+    ceilings : sequence of (name, callable, float)
+        Further ceilings kept as the noise's is: ``(name, f, limit)``, ``f(theta) <= limit``
+        (the nominal's gust response, :func:`gust_roll_rms`); ``info`` gets ``name + "0"``
+        and ``name``.
 
     Returns
     -------
@@ -118,8 +125,11 @@ def robust_row(
     """  # fmt: skip
     theta0 = np.asarray(theta0, float)
     weights = np.asarray(weights, float)
-    if not noise_limit > 0:
-        raise ValueError(f"noise_limit: expected > 0, got {noise_limit}")
+    limits = [("noise", noise_of, noise_limit), *ceilings]
+    for (name, _, limit), what in zip(limits, ["noise_limit", *(f"ceilings[{c[0]!r}]"
+                                                               for c in ceilings)]):  # fmt: skip
+        if not limit > 0:
+            raise ValueError(f"{what}: expected a limit > 0, got {limit}")
     evaluations = 0
 
     def penalised(theta):
@@ -127,11 +137,13 @@ def robust_row(
         evaluations += 1
         dec = decays_of(theta)
         cost = soft_min_cost(dec, weights)
-        # the two limits as steep penalties, a thousandth inside them, so that the
-        # optimum (on a limit, where it binds) passes the check below
-        over = max(0.0, noise_of(theta) / (0.999 * noise_limit) - 1.0)
+        # the limits as steep penalties, a thousandth inside them, so that the optimum
+        # (on a limit, where it binds) passes the check below
         short = max(0.0, 1.001 * nominal_min - dec[0])
-        return cost + 100.0 * over + 100.0 * short
+        if short > 0.0:  # the ceilings' own cost (a gust's Lyapunov) is not spent here
+            return cost + 100.0 * short + 100.0
+        over = sum(max(0.0, min(f(theta) / (0.999 * lim) - 1.0, 1.0)) for _, f, lim in limits)
+        return cost + 100.0 * over
 
     best_x, best_f = theta0, penalised(theta0)
     points = [s * theta0 for s in starts]
@@ -143,15 +155,16 @@ def robust_row(
         if r.fun < best_f:
             best_x, best_f = np.asarray(r.x, float), float(r.fun)
     d0, d1 = decays_of(theta0), decays_of(best_x)
-    n1 = noise_of(best_x)
-    if n1 > noise_limit * (1 + 1e-9) or d1[0] < nominal_min:
-        best_x, d1, n1 = theta0, d0, noise_of(theta0)  # neither limit is ever given up
+    if d1[0] < nominal_min or any(f(best_x) > lim * (1 + 1e-9) for _, f, lim in limits):
+        best_x, d1 = theta0, d0  # no limit is ever given up
     info = {
         "cost0": soft_min_cost(d0, weights), "cost": soft_min_cost(d1, weights),
         "stable0": int(np.sum(d0 > 0)), "stable": int(np.sum(d1 > 0)), "models": len(d0),
         "nominal_decay0": float(d0[0]), "nominal_decay": float(d1[0]),
-        "noise0": float(noise_of(theta0)), "noise": float(n1), "evaluations": evaluations,
+        "evaluations": evaluations,
     }  # fmt: skip
+    for name, f, _ in limits:
+        info[name + "0"], info[name] = float(f(theta0)), float(f(best_x))
     return best_x, info
 
 
@@ -215,6 +228,85 @@ def model_weights(n_models: int) -> np.ndarray:
     return w
 
 
+def lateral_gust_inputs(tr) -> tuple[np.ndarray, np.ndarray]:
+    """(B_v, B_vdot), each (18,): d(x_dot)/d(v_g) and d(x_dot)/d(dv_g/dt) at the trim ``tr``,
+    v_g the horizontal gust across the mean wind (m/s, positive to the wind's right: the
+    unit vector (-d_E, d_N) of the wind's (d_N, d_E)), by central differences of
+    :func:`plant_sim.dynamics.derivative` on a full wind row (the rate enters through the
+    added mass's fluid-acceleration force, which a steady row leaves out)."""
+    from plant_sim import vehicle as vp
+    from plant_sim.dynamics import derivative
+    from plant_sim.state import N_WIND, WIND_DTE, WIND_DTN, WIND_TE, WIND_TN
+
+    prm = tr.params
+    d_n, d_e = float(prm[vp.P_WIND_DIR]), float(prm[vp.P_WIND_DIR + 1])
+    across = np.array([-d_e, d_n])
+    row = np.zeros(N_WIND)
+    row[: len(tr.wind)] = tr.wind
+    u0, eps = np.zeros(3), 1e-3
+    out = []
+    for cols in ((WIND_TN, WIND_TE), (WIND_DTN, WIND_DTE)):
+        wp, wm = row.copy(), row.copy()
+        wp[list(cols)] += eps * across
+        wm[list(cols)] -= eps * across
+        out.append((derivative(tr.state, u0, wp, prm) - derivative(tr.state, u0, wm, prm))
+                   / (2.0 * eps))  # fmt: skip
+    return out[0], out[1]
+
+
+def gust_time_constant(tr) -> float:
+    """tau = L_v / V (s) of the cross gust at the trim ``tr``: the MIL-F-8785C scale length
+    at the trim's altitude (:func:`plant_sim.wind.dryden_parameters`) over its wind."""
+    from plant_sim.wind import dryden_parameters
+
+    return dryden_parameters(float(tr.altitude), 1.0)["L_v"] / float(tr.wind_speed)
+
+
+def lateral_gust_filter(tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A_g, B_g, C_g) of the Dryden lateral gust of unit intensity: v_g = C_g z,
+    z' = A_g z + B_g w with w unit white noise, whose spectrum is MIL-F-8785C's
+    sigma^2 tau / pi (1 + 3 (tau omega)^2) / (1 + (tau omega)^2)^2, tau = L_v / V, at
+    sigma 1 (so that the variance of v_g is 1 m^2/s^2): the shape
+    (1 + sqrt(3) tau s) / (1 + tau s)^2 times sqrt(tau): the shape's squared gain
+    integrates to pi / tau over 0..inf, and unit white noise through k H has the variance
+    k^2 / tau."""
+    if not tau > 0:
+        raise ValueError(f"tau: expected a time constant > 0 s, got {tau}")
+    a = -1.0 / tau
+    a_g = np.array([[a, 0.0], [1.0 / tau, a]])
+    # sqrt(3) / (1 + tau s) + (1 - sqrt(3)) / (1 + tau s)^2 on the cascade's two lags
+    c_g = np.array([[np.sqrt(3.0), 1.0 - np.sqrt(3.0)]])
+    b_g = np.array([[np.sqrt(tau) / tau], [0.0]])
+    return a_g, b_g, c_g
+
+
+def gust_roll_rms(a_aug: np.ndarray, b_v: np.ndarray, b_vdot: np.ndarray, roll_row: np.ndarray,
+                  tau: float) -> float:  # fmt: skip
+    """RMS roll (rad) of a closed loop ``a_aug`` (its first 18 states the plant's) in the
+    Dryden lateral gust of unit intensity (:func:`lateral_gust_filter`), entering through
+    ``b_v`` and ``b_vdot`` (:func:`lateral_gust_inputs`): the H2 norm from the gust's white
+    noise to ``roll_row`` (a row over the plant's states), from the loop's and the filter's
+    joint Lyapunov equation. ``inf`` when the loop does not decay."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    if np.max(np.linalg.eigvals(a_aug).real) >= 0.0:
+        return float("inf")
+    a_g, b_g, c_g = lateral_gust_filter(tau)
+    n, ng = a_aug.shape[0], a_g.shape[0]
+    bv = np.zeros(n)
+    bv[: len(b_v)] = b_v
+    bdv = np.zeros(n)
+    bdv[: len(b_vdot)] = b_vdot
+    # the gust's rate dv_g/dt = C_g (A_g z + B_g w): part of it white, straight into x'
+    a = np.block([[a_aug, np.outer(bv, c_g[0]) + np.outer(bdv, c_g[0] @ a_g)],
+                  [np.zeros((ng, n)), a_g]])  # fmt: skip
+    b = np.concatenate([bdv * float(c_g[0] @ b_g[:, 0]), b_g[:, 0]])[:, None]
+    p = solve_continuous_lyapunov(a, -b @ b.T)
+    row = np.zeros(n + ng)
+    row[: len(roll_row)] = roll_row
+    return float(np.sqrt(max(row @ p @ row, 0.0)))
+
+
 def loop_decay_continuous(lin, c, kd, kp, ki) -> float:
     """The slowest decay (1/s) of the continuous loop of ``lin`` with the firmware's
     gains (negative: growing); the first of :func:`tools.design.sensitivity.loop_decay`."""
@@ -225,6 +317,7 @@ def loop_decay_continuous(lin, c, kd, kp, ki) -> float:
 
 
 __all__ = [
-    "MM_GROWTH_MAX", "MM_PARAMS", "MM_SEED", "MM_VEHICLES", "growth_rate", "lateral_models",
+    "MM_GROWTH_MAX", "MM_PARAMS", "MM_SEED", "MM_VEHICLES", "growth_rate", "gust_roll_rms",
+    "gust_time_constant", "lateral_gust_filter", "lateral_gust_inputs", "lateral_models",
     "loop_decay_continuous", "model_weights", "robust_row", "sample_vehicles", "soft_min_cost",
 ]  # fmt: skip

@@ -264,6 +264,12 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir, repeats) -> dict
         realtime["started_at_once"] = _realtime_run(
             sc_path, out_dir / "realtime-at-once", rt_len, [gains, at_once]
         )
+        # the baseline: the loop time-shared with the plant, as before SCHED_RT_PRIO
+        shared = out_dir / "rt_prio_0.parm"
+        shared.write_text("SCHED_RT_PRIO 0\n")
+        realtime["time_shared"] = _realtime_run(
+            sc_path, out_dir / "realtime-time-shared", rt_len, [gains, shared]
+        )
         return {
             "scenario": str(scenario),
             "duration_s": duration,
@@ -314,7 +320,15 @@ def _realtime_run(sc_path: Path, out: Path, seconds: float, params: list[Path]) 
     sched = json.loads((out / "firmware_status.json").read_text())["scheduler"]
     jit = sched.get("jitter") or {}
     control = sched["tasks"]["control"]
+    # which task overran, and whether on its own time (CPU) or another process's (wall)
+    by_task = {
+        name: {k: t.get(k) for k in ("overruns", "max_us", "cpu_max_us", "budget_us")}
+        for name, t in sched["tasks"].items()
+        if t["overruns"]
+    }
     return {
+        "policy": sched.get("policy"),
+        "overruns_by_task": by_task,
         "seconds": seconds,
         "ticks": sched["ticks"],
         "period_us": sched["period_us"],
@@ -476,9 +490,11 @@ def format_loop(r: dict) -> str:
             f"{ok(rt['jitter_p99_us'] < g['jitter_p99_us'])})",
             f"  start lateness      median {rt['late_median_us']:8.1f} us   p99 "
             f"{rt['late_p99_us']:8.1f} us   max {rt['late_max_us']:8.1f} us",
+            f"  loop under {rt['policy']}",
             f"  overruns {overruns} (loop {rt['loop_overruns']}, tasks {rt['task_overruns']}), "
             f"missed deadlines {rt['missed_deadlines']}, slips {rt['task_slips']} "
             f"(goal: no overruns: {ok(overruns == 0)})",
+            *_overrun_lines(rt, "    "),
             f"  control task avg {rt['control_avg_us']:.0f} us, max {rt['control_max_us']:.0f} "
             f"us of a {rt['control_budget_us']} us budget"
             + (
@@ -497,26 +513,13 @@ def format_loop(r: dict) -> str:
             if rt.get("control_cpu_max_us") is not None
             else []
         )
-        + (
-            [
-                "  the same, the loop's clock started at once (SCHED_BOOT_WAIT 0, the baseline):",
-                f"    overruns {b['loop_overruns'] + b['task_overruns']}, control task max "
-                f"{b['control_max_us']:.0f} us"
-                + (
-                    f" at {b['control_max_at_s']:.2f} s"
-                    if b.get("control_max_at_s") is not None
-                    else ""
-                )
-                + (
-                    f", {b['control_cpu_max_us']:.0f} us in CPU time"
-                    if b.get("control_cpu_max_us") is not None
-                    else ""
-                )
-                + f"; jitter p99 {b['jitter_p99_us']:.1f} us",
-            ]
-            if (b := rt.get("started_at_once")) is not None
-            else []
+        + _baseline_lines(
+            rt.get("time_shared"), "the same, the loop time-shared (SCHED_RT_PRIO 0, the baseline):"
         )
+        + _baseline_lines(
+            rt.get("started_at_once"),
+            "the same, the loop's clock started at once (SCHED_BOOT_WAIT 0, the baseline):",
+        )  # fmt: skip
         + (
             [
                 f"  garbage collection (the 'gc' task, 1 Hz) avg {rt['gc_avg_us']:.0f} us, "
@@ -526,6 +529,33 @@ def format_loop(r: dict) -> str:
             else []
         )
     )
+
+
+def _overrun_lines(rt: dict, indent: str) -> list[str]:
+    """One line for each task that overran: its longest run in wall and in CPU time (a
+    wall time over the budget for a CPU time inside it is another process's time)."""
+    return [
+        f"{indent}{name}: {t['overruns']} over its {t['budget_us']} us, longest "
+        f"{t['max_us']:.0f} us"
+        + (f" ({t['cpu_max_us']:.0f} us of CPU)" if t.get("cpu_max_us") is not None else "")
+        for name, t in (rt.get("overruns_by_task") or {}).items()
+    ]
+
+
+def _baseline_lines(b: dict | None, title: str) -> list[str]:
+    """A real-time baseline's summary lines (none when it was not run)."""
+    if b is None:
+        return []
+    line = (
+        f"    overruns {b['loop_overruns'] + b['task_overruns']}, control task max "
+        f"{b['control_max_us']:.0f} us"
+    )
+    if b.get("control_max_at_s") is not None:
+        line += f" at {b['control_max_at_s']:.2f} s"
+    if b.get("control_cpu_max_us") is not None:
+        line += f", {b['control_cpu_max_us']:.0f} us in CPU time"
+    line += f"; jitter p99 {b['jitter_p99_us']:.1f} us"
+    return [f"  {title}", line, *_overrun_lines(b, "      ")]
 
 
 EXAMPLE_CAMPAIGN = Path(__file__).resolve().parent / "campaigns" / "example.toml"
