@@ -52,3 +52,39 @@ def test_benign_vehicles_lqi_split_loses_are_held(run):
     assert interpolated_decay(base, v, w, 10.0, 150.0, 0.01) < 0.0
     for pitch in (5.0, 7.5, 10.0):
         assert interpolated_decay(mm, v, w, pitch, 150.0, 0.01) > 0.0, pitch
+
+
+def _gust_roll(sched, v, wind, pitch_deg):
+    """RMS roll per m/s of cross gust of the firmware's gains from ``sched`` at the point, on
+    the continuous loop of the plant linearised there (the roll integral out: no column)."""
+    import math
+
+    import numpy as np
+
+    from plant_sim.trim import trim
+    from tools.design import multi_model as mm
+    from tools.design.control_design import augmented_continuous
+    from tools.design.envelope_design import OUTPUTS3
+    from tools.design.linearise import linearise
+
+    k, kp, ki, _ = sched.at(wind, math.radians(pitch_deg))
+    tr = trim(v, wind, 150.0, math.radians(pitch_deg))
+    lin = linearise(tr)
+    used = [j for j in range(len(OUTPUTS3)) if np.any(ki[:, j] != 0.0)]
+    c = lin.C[lin.output_rows(tuple(OUTPUTS3[j] for j in used))]
+    a_aug, _ = augmented_continuous(lin.A, lin.B, c, k, kp[:, used], ki[:, used])
+    b_v, b_vdot = mm.lateral_gust_inputs(tr)
+    return mm.gust_roll_rms(a_aug, b_v, b_vdot, lin.C[lin.output_rows(["roll"])[0]],
+                            mm.gust_time_constant(tr))  # fmt: skip
+
+
+@pytest.mark.parametrize("wind", [6.0, 12.5, 20.0])
+def test_nominal_rolls_no_more_in_the_cross_gust_than_lqi_split(wind):
+    """The search's gust ceiling, checked on the stored gains at schedule points: the
+    nominal's RMS roll in the Dryden cross gust no larger than with lqi-split's (the row
+    v3 found without it rolled the shroud over at 8 m/s)."""
+    v = load_vehicle()
+    base = GainSchedule(read_parm(GAINS / "lqi-split.parm"))
+    mm_ = GainSchedule(read_parm(GAINS / "lqi-split-mm.parm"))
+    for pitch in (5.0, 7.5, 10.0):
+        assert _gust_roll(mm_, v, wind, pitch) <= 1.001 * _gust_roll(base, v, wind, pitch), pitch
