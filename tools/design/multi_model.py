@@ -55,7 +55,9 @@ MM_NOMINAL_WEIGHT = 3.0
 #: held diverges no faster than this (1/s) there: faster ones (a forward aerodynamic
 #: centre, a weak yaw stiffness: 0.2-1.4 /s) no winch with a 0.8 s lag holds, and with them
 #: in the set the search spent the gains on them (the 5 deg layer then held 70 of the
-#: example campaign's 99 benign vehicles, against 80 with the nominal gains)
+#: example campaign's 99 benign vehicles, against 80 with the nominal gains); 0.5, with the
+#: gust ceiling, lost fewer campaign runs (33 % against 38 %) but left the nominal 1.09 %
+#: slack at 25 m/s in turbulence, over the issue's 1 % (results/campaign/README.md, v5)
 MM_GROWTH_MAX = 0.2
 #: the nominal's decay is kept at least this (1/s; the issue's 0.02 with a margin)
 MM_NOMINAL_MIN_DECAY = 0.025
