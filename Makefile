@@ -8,12 +8,13 @@ OUT ?= out/demo
 SOAK_OUT ?= out/soak
 SOAK_SEEDS ?= 1 2 3
 SOAK_HOURS ?= 6
-# The lockstep soaks' options: issue 15's, Dryden scale 1 with the split LQ servo under the
-# layers the envelope keeps (the governor at TG_FRAC 0.8 with its planned pay-out, the wind
-# fed forward, the 7 deg ceiling, the stall guard), as its three 6 h soaks passed
+# The lockstep soaks' options: issue 15's, Dryden scale 1 with the split LQ servo (its
+# lateral loop the multi-model one, lqi-split-mm) under the layers the envelope keeps (the
+# governor at TG_FRAC 0.8 with its planned pay-out and filtered load cells, the wind fed
+# forward, the 7 deg ceiling, the stall guard), as its three 6 h soaks passed
 # (SOAK_ARGS= for the default design at the fault table's scale 0.5).
 SOAK_LAYERS := tools/experiments/results/turbulence
-SOAK_ARGS ?= --scale 1 --params tools/design/results/compare/gains/lqi-split.parm \
+SOAK_ARGS ?= --scale 1 --params tools/design/results/compare/gains/lqi-split-mm.parm \
 	--params $(SOAK_LAYERS)/tg_frac08.parm --params $(SOAK_LAYERS)/wind_ff.parm \
 	--params $(SOAK_LAYERS)/ceiling_hw7.parm --params $(SOAK_LAYERS)/stall_guard.parm \
 	--params $(SOAK_LAYERS)/tg_plan.parm --params $(SOAK_LAYERS)/tg_tens_tc05.parm

@@ -36,8 +36,11 @@ _LAYERS = _REPO / "tools" / "experiments" / "results" / "turbulence"
 #: the envelope's kept configuration (results/turbulence/envelope/README.md): the law's
 #: gains and its parameter layers, in the order they are loaded; ``make soak``'s SOAK_ARGS
 #: fly them (checked: ``tests/experiments/test_bench_kept_layers_are_the_soaks.py``), and so
-#: do ``lta bench loop`` and the fault-table tests
-KEPT_GAINS = _REPO / "tools" / "design" / "results" / "compare" / "gains" / "lqi-split.parm"
+#: do ``lta bench loop`` and the fault-table tests. The gains are the multi-model lateral
+#: loop's (``lqi-split-mm``, v4 of results/campaign/README.md): ``lqi-split``'s longitudinal
+#: loop, and a lateral row with which these layers lose 1 of the example campaign's 99
+#: benign vehicles, against 30 with ``lqi-split``'s
+KEPT_GAINS = _REPO / "tools" / "design" / "results" / "compare" / "gains" / "lqi-split-mm.parm"
 KEPT_LAYERS = tuple(
     _LAYERS / name
     for name in ("tg_frac08.parm", "wind_ff.parm", "ceiling_hw7.parm", "stall_guard.parm",
