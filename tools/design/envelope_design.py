@@ -973,10 +973,14 @@ def _robust_lateral(lin, trim, vehicles, kxz, anti, gains, c, ki, tu, names_z, w
                                       mm.MM_GROWTH_MAX)]  # fmt: skip
     names_anti = [names_z[i] for i in anti]
 
-    def decays_of(theta):
+    def law(theta):  # the firmware's (Kd, Kp) with the lateral row theta
         k = kxz.copy()
         k[2, anti] = theta
         _, kd_, kp_ = gains(k)
+        return kd_, kp_
+
+    def decays_of(theta):
+        kd_, kp_ = law(theta)
         return np.array([mm.loop_decay_continuous(m, c, kd_, kp_, ki) for m in models])
 
     def noise_of(theta):
@@ -987,9 +991,7 @@ def _robust_lateral(lin, trim, vehicles, kxz, anti, gains, c, ki, tu, names_z, w
     roll_row = lin.C[lin.output_rows(["roll"])[0]]
 
     def gust_of(theta):
-        k = kxz.copy()
-        k[2, anti] = theta
-        _, kd_, kp_ = gains(k)
+        kd_, kp_ = law(theta)
         a_aug, _ = augmented_continuous(lin.A, lin.B, c, kd_, kp_, ki)
         return mm.gust_roll_rms(a_aug, b_v, b_vdot, roll_row, tau)
 
