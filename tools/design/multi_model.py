@@ -128,9 +128,9 @@ def robust_row(
     theta0 = np.asarray(theta0, float)
     weights = np.asarray(weights, float)
     limits = [("noise", noise_of, noise_limit), *ceilings]
-    for (name, _, limit), what in zip(limits, ["noise_limit", *(f"ceilings[{c[0]!r}]"
-                                                               for c in ceilings)]):  # fmt: skip
+    for i, (name, _, limit) in enumerate(limits):
         if not limit > 0:
+            what = "noise_limit" if i == 0 else f"ceilings[{name!r}]"
             raise ValueError(f"{what}: expected a limit > 0, got {limit}")
     evaluations = 0
 

@@ -308,7 +308,7 @@ def _layers_runs(out_dir: Path, seconds: float) -> dict:
                       str(KEPT_GAINS), [str(p) for p in layers], pitch=pitch)  # fmt: skip
         runs[name] = {"x_realtime": row["x_realtime"], "wall_seconds": seconds / row["x_realtime"]}
     return {**f, "law_pitch": SETPOINT[1], "sim_seconds": seconds,
-            "layers": [p.name for p in KEPT_LAYERS], **runs}  # fmt: skip
+            "gains": KEPT_GAINS.name, "layers": [p.name for p in KEPT_LAYERS], **runs}  # fmt: skip
 
 
 def _realtime_run(sc_path: Path, out: Path, seconds: float, params: list[Path]) -> dict:
@@ -446,8 +446,9 @@ def format_loop(r: dict) -> str:
             f"{lay['seed']}, {lay['sim_seconds']:.0f} s (the turbulence envelope's flight, "
             f"{lay['pitch']:g} deg; the law alone at {lay['law_pitch']:g} deg, its ceiling):"
         )
-        for key, label_ in (("kept_layers", "lqi-split with the kept layers"),
-                            ("law_alone", "lqi-split alone (baseline)")):  # fmt: skip
+        gains = lay.get("gains", "the gains")
+        for key, label_ in (("kept_layers", f"{gains} with the kept layers"),
+                            ("law_alone", f"{gains} alone (baseline)")):  # fmt: skip
             lines.append(
                 f"    {label_:48s} {lay[key]['x_realtime']:11.1f} {lay[key]['wall_seconds']:8.1f}"
             )
@@ -490,7 +491,7 @@ def format_loop(r: dict) -> str:
             f"{ok(rt['jitter_p99_us'] < g['jitter_p99_us'])})",
             f"  start lateness      median {rt['late_median_us']:8.1f} us   p99 "
             f"{rt['late_p99_us']:8.1f} us   max {rt['late_max_us']:8.1f} us",
-            f"  loop under {rt['policy']}",
+            f"  loop under {rt.get('policy') or 'an unrecorded policy'}",
             f"  overruns {overruns} (loop {rt['loop_overruns']}, tasks {rt['task_overruns']}), "
             f"missed deadlines {rt['missed_deadlines']}, slips {rt['task_slips']} "
             f"(goal: no overruns: {ok(overruns == 0)})",
