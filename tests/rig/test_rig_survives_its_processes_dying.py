@@ -214,7 +214,10 @@ def test_restart_reads_the_param_file_of_the_old_process_and_resumes(params, tmp
     gains, _ = params
     script = tmp_path / "resume.toml"
     script.write_text(RESUME_SCRIPT)
-    m = run_hil(str(SHORT), tmp_path / "out", duration=5.0, gains=str(gains), trace=None,
+    # the scenario's whole 8 s: the plant runs free in real time while the new process
+    # starts, and with 5 s a kill the monitor saw late (3.9 s, under make test's load) left
+    # the run ending before the new firmware had heard a frame
+    m = run_hil(str(SHORT), tmp_path / "out", duration=8.0, gains=str(gains), trace=None,
                 gs_script=str(script), restart_firmware_at=2.0)  # fmt: skip
     out = tmp_path / "out"
     assert "FS_RESTART_ARM 1" in (out / "gcs.parm").read_text()  # written by the old process
