@@ -21,6 +21,7 @@ from pathlib import Path
 from .controller import FEEDFORWARD_PARAMS
 from .predictive_governor import PARAMETERS as _PREDICTIVE_PARAMETERS
 from .predictive_governor import model_definitions as _predictive_model_definitions
+from .realtime_priority import ARDUPILOT_MAIN_PRIORITY
 from .setpoint_shaping import PARAMETERS as _SHAPING_PARAMETERS
 from .stall_guard import PARAMETERS as _STALL_GUARD_PARAMETERS
 from .state_layout import N_OUT, N_STATE  # noqa: F401 (the schedule's shapes)
@@ -81,10 +82,10 @@ def _base_definitions() -> list[ParamDef]:
         # machine does not take the core from the first ticks; 0 starts at once.
         d("SCHED_BOOT_WAIT", 10.0, 0.0, 60.0, "s", "real time: longest wait for a first frame"),
         # ArduPilot's Linux main loop runs SCHED_FIFO 12: above the time-shared processes
-        # (the plant's, on a shared machine) that preempted a task past its budget
+        # (the plant's, other jobs') that, under load, preempted tasks past their budgets
         d(
             "SCHED_RT_PRIO",
-            12,
+            ARDUPILOT_MAIN_PRIORITY,
             0,
             99,
             "",

@@ -8,8 +8,10 @@ loop under ``SCHED_FIFO`` (``APM_LINUX_MAIN_PRIORITY`` 12 in
 ``libraries/AP_HAL_Linux/Scheduler.cpp``), above every time-shared process and below its own
 timer and bus threads; so does this loop, at ``SCHED_RT_PRIO``.
 
-The loop sleeps between its ticks (about 5 % of a core), so a FIFO loop cannot take a core
-from the machine; the kernel's real-time throttling bounds it besides. Where the policy is
+The loop sleeps between its ticks (about 5 % of a core), so a FIFO loop does not take a
+core from the machine (and where the kernel's real-time throttling is on, it bounds a FIFO
+process besides). It does not help a task that blocks in the kernel (a file flush) or a
+host that stalls the machine itself: measured in tools/README.md. Where the policy is
 refused (no ``CAP_SYS_NICE``, or a platform without it), the loop runs as before and says
 so once. The previous policy is put back when the loop ends: a test that runs the loop in
 its own process goes on time-shared.

@@ -59,20 +59,16 @@ def _gust_roll(sched, v, wind, pitch_deg):
     the continuous loop of the plant linearised there (the roll integral out: no column)."""
     import math
 
-    import numpy as np
-
     from plant_sim.trim import trim
     from tools.design import multi_model as mm
     from tools.design.control_design import augmented_continuous
-    from tools.design.envelope_design import OUTPUTS3
+    from tools.design.envelope_design import interpolated_law
     from tools.design.linearise import linearise
 
-    k, kp, ki, _ = sched.at(wind, math.radians(pitch_deg))
     tr = trim(v, wind, 150.0, math.radians(pitch_deg))
     lin = linearise(tr)
-    used = [j for j in range(len(OUTPUTS3)) if np.any(ki[:, j] != 0.0)]
-    c = lin.C[lin.output_rows(tuple(OUTPUTS3[j] for j in used))]
-    a_aug, _ = augmented_continuous(lin.A, lin.B, c, k, kp[:, used], ki[:, used])
+    k, kp, ki, c = interpolated_law(sched, wind, pitch_deg, lin)
+    a_aug, _ = augmented_continuous(lin.A, lin.B, c, k, kp, ki)
     b_v, b_vdot = mm.lateral_gust_inputs(tr)
     return mm.gust_roll_rms(a_aug, b_v, b_vdot, lin.C[lin.output_rows(["roll"])[0]],
                             mm.gust_time_constant(tr))  # fmt: skip

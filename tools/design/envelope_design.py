@@ -483,13 +483,21 @@ def interpolated_decay(
     from plant_sim.trim import trim
     from tools.design.control_design import augmented_discrete
 
-    k, kp, ki, _ = sched.at(wind, math.radians(pitch_deg))
     lin = linearise(trim(vehicle, wind, altitude, math.radians(pitch_deg)))
+    k, kp, ki, c = interpolated_law(sched, wind, pitch_deg, lin)
     ad, bd = discretise(lin, dt)
+    phi, _ = augmented_discrete(ad, bd, c, k, kp, ki, dt)
+    return -float(np.log(np.max(np.abs(np.linalg.eigvals(phi))))) / dt
+
+
+def interpolated_law(sched, wind: float, pitch_deg: float, lin: LinearModel):
+    """(K, Kp, Ki, C): the gains the firmware interpolates from ``sched`` at (wind, pitch),
+    with the columns of the outputs whose integral acts somewhere (roll left out: a zero
+    column is no loop in the firmware), and ``lin``'s output rows for them."""
+    k, kp, ki, _ = sched.at(wind, math.radians(pitch_deg))
     used = [j for j in range(len(OUTPUTS3)) if np.any(ki[:, j] != 0.0)]
     c = lin.C[lin.output_rows(tuple(OUTPUTS3[j] for j in used))]
-    phi, _ = augmented_discrete(ad, bd, c, k, kp[:, used], ki[:, used], dt)
-    return -float(np.log(np.max(np.abs(np.linalg.eigvals(phi))))) / dt
+    return k, kp[:, used], ki[:, used], c
 
 
 def _blend_decay(vehicle, designs, wind: float, altitude: float, dt: float) -> float:

@@ -62,11 +62,16 @@ from plant_sim.state import (
     LU0,
     N_INPUT,
     N_STATE,
+    N_WIND,
     S0,
     STATE_NAMES,
+    WIND_MEAN,
     ZD,
 )
 from plant_sim.trim import Trim
+
+#: step of the wind for :func:`wind_input`, m/s (the aerodynamic law is smooth on 1 m/s)
+WIND_STEP = 1e-3
 
 #: Output units, in the order of :data:`OUTPUT_NAMES`.
 OUTPUT_UNITS: tuple[str, ...] = ("m", "rad", "rad")
@@ -249,6 +254,36 @@ def linearise(trim: Trim, eps_x=None, eps_u: float = 1e-4) -> LinearModel:
         eps_x=steps,
         eps_u=eps_u,
     )
+
+
+def wind_input(trim: Trim, direction=None, eps: float = WIND_STEP) -> np.ndarray:
+    """d(x_dot)/d(wind) (18,) at the trim along ``direction``, by a central difference of
+    :func:`plant_sim.dynamics.derivative` at zero winch commands (1/s per m/s, or per m/s^2
+    along a rate column).
+
+    Parameters
+    ----------
+    trim : plant_sim.trim.Trim
+    direction : None or (N_WIND,) array_like
+        A direction in the wind row of :mod:`plant_sim.state` (None: the mean wind,
+        ``WIND_MEAN``). One that reaches past the trim's steady row (the rates, the
+        rotational gust) perturbs a full row of zeros there.
+    eps : float
+        The step, m/s.
+    """
+    row = np.asarray(trim.wind, dtype=float)
+    if direction is None:
+        d = np.zeros(len(row))
+        d[WIND_MEAN] = 1.0
+    else:
+        d = np.asarray(direction, dtype=float).reshape(N_WIND)
+        if np.any(d[len(row) :] != 0.0):
+            row = np.concatenate([row, np.zeros(N_WIND - len(row))])
+        d = d[: len(row)]
+    u0 = np.zeros(N_INPUT)
+    up = derivative(trim.state, u0, row + eps * d, trim.params)
+    um = derivative(trim.state, u0, row - eps * d, trim.params)
+    return (up - um) / (2.0 * eps)
 
 
 def _perturbation_vector(perturbation) -> np.ndarray:
@@ -436,6 +471,7 @@ __all__ = [
     "default_steps",
     "linearise",
     "name_modes",
+    "wind_input",
     "output_matrix",
     "participation_factors",
 ]

@@ -233,26 +233,19 @@ def model_weights(n_models: int) -> np.ndarray:
 def lateral_gust_inputs(tr) -> tuple[np.ndarray, np.ndarray]:
     """(B_v, B_vdot), each (18,): d(x_dot)/d(v_g) and d(x_dot)/d(dv_g/dt) at the trim ``tr``,
     v_g the horizontal gust across the mean wind (m/s, positive to the wind's right: the
-    unit vector (-d_E, d_N) of the wind's (d_N, d_E)), by central differences of
-    :func:`plant_sim.dynamics.derivative` on a full wind row (the rate enters through the
-    added mass's fluid-acceleration force, which a steady row leaves out)."""
+    unit vector (-d_E, d_N) of the wind's (d_N, d_E)), by
+    :func:`tools.design.linearise.wind_input` along the gust's columns of a full wind row
+    (the rate enters through the added mass's fluid-acceleration force)."""
     from plant_sim import vehicle as vp
-    from plant_sim.dynamics import derivative
     from plant_sim.state import N_WIND, WIND_DTE, WIND_DTN, WIND_TE, WIND_TN
+    from tools.design.linearise import wind_input
 
-    prm = tr.params
-    d_n, d_e = float(prm[vp.P_WIND_DIR]), float(prm[vp.P_WIND_DIR + 1])
-    across = np.array([-d_e, d_n])
-    row = np.zeros(N_WIND)
-    row[: len(tr.wind)] = tr.wind
-    u0, eps = np.zeros(3), 1e-3
+    d_n, d_e = float(tr.params[vp.P_WIND_DIR]), float(tr.params[vp.P_WIND_DIR + 1])
     out = []
-    for cols in ((WIND_TN, WIND_TE), (WIND_DTN, WIND_DTE)):
-        wp, wm = row.copy(), row.copy()
-        wp[list(cols)] += eps * across
-        wm[list(cols)] -= eps * across
-        out.append((derivative(tr.state, u0, wp, prm) - derivative(tr.state, u0, wm, prm))
-                   / (2.0 * eps))  # fmt: skip
+    for col_n, col_e in ((WIND_TN, WIND_TE), (WIND_DTN, WIND_DTE)):
+        direction = np.zeros(N_WIND)
+        direction[col_n], direction[col_e] = -d_e, d_n
+        out.append(wind_input(tr, direction))
     return out[0], out[1]
 
 

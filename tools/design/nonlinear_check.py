@@ -63,13 +63,14 @@ from firmware.schedule_follower import SCHEDULE_PERIOD, WIND_FILTER_TC, Schedule
 from firmware.setpoint_shaping import PARAMETERS as SHAPING_PARAMETERS
 from firmware.setpoint_shaping import shaped_step, shaping_at
 from firmware.state_layout import OUTPUT_C  # (altitude, pitch, roll) = (-z, theta, phi)
-from plant_sim.dynamics import body_loads, derivative, make_workspace
+from plant_sim.dynamics import body_loads, make_workspace
 from plant_sim.integrator import DEFAULT_STEP, rk4_step_into
 from plant_sim.state import LU0, N_STATE, PHI, S0, THETA, WIND_MEAN, ZD
 from plant_sim.trim import Trim, trim
 from plant_sim.vehicle import Vehicle, load_vehicle
 from tools.design.control_design import Design, DesignError, step_metrics
 from tools.design.envelope_design import discrete_decay, steady_state_map
+from tools.design.linearise import wind_input
 from tools.design.reference_model import (
     ReferenceModel,
     ReferenceModelError,
@@ -670,18 +671,6 @@ def closed_loop_nonlinear(
     return out
 
 
-def wind_input_matrix(tr: Trim, eps: float = 1e-3) -> np.ndarray:
-    """B_w (18,): d(x_dot)/d(mean wind at the reference height) at the trim, by central
-    differences of :func:`plant_sim.dynamics.derivative` (1/s per m/s of wind)."""
-    u0 = np.zeros(3)
-    wp, wm = tr.wind.copy(), tr.wind.copy()
-    wp[WIND_MEAN] += eps
-    wm[WIND_MEAN] -= eps
-    return (derivative(tr.state, u0, wp, tr.params) - derivative(tr.state, u0, wm, tr.params)) / (
-        2 * eps
-    )
-
-
 def closed_loop_linear(
     design: Design,
     scenario: StepScenario | None = None,
@@ -698,7 +687,7 @@ def closed_loop_linear(
     not an equilibrium of the model linearised at the design trim, and starting there would
     add a spurious transient. By linearity the curves are then the initial outputs plus the
     response to the step (10 m, 5 deg), as on the paper's linear model. The wind step
-    enters through :func:`wind_input_matrix` of the design trim.
+    enters through :func:`tools.design.linearise.wind_input` of the design trim.
 
     Returns the same keys as :func:`closed_loop_nonlinear` (``y`` absolute; no tension).
     """
@@ -708,7 +697,7 @@ def closed_loop_linear(
     veh = vehicle or load_vehicle()
     tr = start if start is not None else initial_trim(sc, veh)
     dtr = trim(veh, design.wind_speed, design.altitude, design.pitch, design.roll)
-    bw = wind_input_matrix(dtr)
+    bw = wind_input(dtr)
     a, b, c, k = design.A, design.B, design.C, design.K
     kp, ki = design.Kp, design.Ki
     n, m = a.shape[0], c.shape[0]
@@ -861,5 +850,4 @@ __all__ = [
     "law_step_with_command",
     "make_controller",
     "model_reference",
-    "wind_input_matrix",
 ]

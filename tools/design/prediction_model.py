@@ -23,24 +23,12 @@ import numpy as np
 
 from firmware.parameters import write_parm
 from firmware.predictive_governor import MAX_MODEL_POINTS, model_names
-from plant_sim.dynamics import derivative, loads_report
+from plant_sim.dynamics import loads_report
 from plant_sim.errors import PlantError
-from plant_sim.state import N_STATE, WIND_MEAN
+from plant_sim.state import N_STATE
 from plant_sim.trim import trim
 from plant_sim.vehicle import load_vehicle
-from tools.design.linearise import default_steps, linearise
-
-#: Step of the mean wind for B_w, m/s (the aerodynamic law is smooth on 1 m/s).
-WIND_STEP = 1e-3
-
-
-def wind_input(tr) -> np.ndarray:
-    """d(dx/dt)/d(mean wind) at the trim (18,), by a central difference."""
-    x0, prm, u0 = tr.state, tr.params, np.zeros(3)
-    wp, wm = np.array(tr.wind, float), np.array(tr.wind, float)
-    wp[WIND_MEAN] += WIND_STEP
-    wm[WIND_MEAN] -= WIND_STEP
-    return (derivative(x0, u0, wp, prm) - derivative(x0, u0, wm, prm)) / (2.0 * WIND_STEP)
+from tools.design.linearise import default_steps, linearise, wind_input
 
 
 def tension_gradient(tr) -> np.ndarray:
