@@ -53,7 +53,7 @@ from .log_text import decimals_of, format_rows
 from .mavlink.contract import HOLD, MANUAL, MODE_NAMES, RECOVER, STANDBY, TRACK
 from .parameters import ParameterError, ParamStore
 from .predictive_governor import PredictiveGovernor
-from .realtime_priority import realtime_policy
+from .realtime_priority import cpu_latency_request, realtime_policy
 from .schedule_follower import SCHEDULE_PERIOD, ScheduleFollower
 from .scheduler import Scheduler, Task
 from .setpoint_shaping import shaped_step, shaping_at
@@ -212,6 +212,7 @@ class FlightController:
         self.wind_dir_raw = None  # deg, the anemometer's last direction (from)
         self.now_us = 0
         self.scheduler_policy = "lockstep"  # the real-time loop's OS policy, once it runs
+        self.cpu_latency = "lockstep"  # and its CPU wake-up latency request
         self.last_counter = None
         self.counters = Counters()
         self.loop_delay_s = loop_delay_s
@@ -1408,9 +1409,11 @@ class FlightController:
         (:mod:`firmware.realtime_priority`), as ArduPilot's Linux main loop does."""
         with (
             realtime_policy(self.p["SCHED_RT_PRIO"], self.event) as policy,
+            cpu_latency_request(self.p["SCHED_CPU_LAT"], self.event) as latency,
             self.collector_in_task_table(),
         ):
             self.scheduler_policy = policy
+            self.cpu_latency = latency
             self._serve_realtime(stop, duration_s)
 
     def _wait_for_first_frame(self, stop) -> None:
@@ -1469,7 +1472,11 @@ class FlightController:
             "out_of_range": c.out_of_range,
             "frozen_frames": c.frozen_frames,
             "failsafes": self.fs.status(),
-            "scheduler": {**self.scheduler.report(), "policy": self.scheduler_policy},
+            "scheduler": {
+                **self.scheduler.report(),
+                "policy": self.scheduler_policy,
+                "cpu_latency": self.cpu_latency,
+            },  # fmt: skip
             "events": [(t * 1e-6, s, m) for t, s, m in c.events],
         }
         if self.mavlink is not None:

@@ -92,6 +92,17 @@ def _base_definitions() -> list[ParamDef]:
             "real time: SCHED_FIFO priority (0: time-shared)",
             integer=True,
         ),  # fmt: skip
+        # A halted idle CPU (a virtual machine's host) woke the loop's periods ms late on a
+        # quiet machine; 0 keeps the idle loop polling, as cyclictest asks by default
+        d(
+            "SCHED_CPU_LAT",
+            0,
+            -1,
+            1000,
+            "us",
+            "real time: CPU wake latency asked (-1: none)",
+            integer=True,
+        ),  # fmt: skip
         # 0 refuses any roll set-point but level; the gains stay as designed (zeroing their roll
         # columns would take part of the roll state feedback out of an LQ servo's split Kd).
         d("CTL_ENABLE_ROLL", 1, 0, 1, "", "accept roll set-points other than level", integer=True),

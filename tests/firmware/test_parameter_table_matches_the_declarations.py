@@ -13,7 +13,7 @@ from firmware.parameters import BY_NAME
 
 README = Path(__file__).parents[2] / "firmware" / "README.md"
 ROW = re.compile(r"^\| `([A-Z0-9_]+)` \| ([^|]*) \| ([^|]*) \| ([^|]*) \| (.*) \|$")
-PROSE_ONLY = re.compile(r"^(SCH|TETH_ATT\d_|WNCH_POS\d_|PGM\d_)")
+PROSE_ONLY = re.compile(r"^(SCH\d|SCH_COUNT|TETH_ATT\d_|WNCH_POS\d_|PGM\d_)")
 
 
 def _table() -> dict[str, list[str]]:

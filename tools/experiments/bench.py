@@ -270,6 +270,12 @@ def _bench_loop(duration, realtime_duration, scenario, out_dir, repeats) -> dict
         realtime["time_shared"] = _realtime_run(
             sc_path, out_dir / "realtime-time-shared", rt_len, [gains, shared]
         )
+        # the baseline: the idle CPUs left to halt between ticks, as before SCHED_CPU_LAT
+        halting = out_dir / "cpu_lat_none.parm"
+        halting.write_text("SCHED_CPU_LAT -1\n")
+        realtime["cpu_halting"] = _realtime_run(
+            sc_path, out_dir / "realtime-cpu-halting", rt_len, [gains, halting]
+        )
         return {
             "scenario": str(scenario),
             "duration_s": duration,
@@ -328,6 +334,7 @@ def _realtime_run(sc_path: Path, out: Path, seconds: float, params: list[Path]) 
     }
     return {
         "policy": sched.get("policy"),
+        "cpu_latency": sched.get("cpu_latency"),
         "overruns_by_task": by_task,
         "seconds": seconds,
         "ticks": sched["ticks"],
@@ -491,7 +498,8 @@ def format_loop(r: dict) -> str:
             f"{ok(rt['jitter_p99_us'] < g['jitter_p99_us'])})",
             f"  start lateness      median {rt['late_median_us']:8.1f} us   p99 "
             f"{rt['late_p99_us']:8.1f} us   max {rt['late_max_us']:8.1f} us",
-            f"  loop under {rt.get('policy') or 'an unrecorded policy'}",
+            f"  loop under {rt.get('policy') or 'an unrecorded policy'}, "
+            f"{rt.get('cpu_latency') or 'an unrecorded cpu latency request'}",
             f"  overruns {overruns} (loop {rt['loop_overruns']}, tasks {rt['task_overruns']}), "
             f"missed deadlines {rt['missed_deadlines']}, slips {rt['task_slips']} "
             f"(goal: no overruns: {ok(overruns == 0)})",
@@ -516,6 +524,10 @@ def format_loop(r: dict) -> str:
         )
         + _baseline_lines(
             rt.get("time_shared"), "the same, the loop time-shared (SCHED_RT_PRIO 0, the baseline):"
+        )
+        + _baseline_lines(
+            rt.get("cpu_halting"),
+            "the same, the idle CPUs left to halt (SCHED_CPU_LAT -1, the baseline):",
         )
         + _baseline_lines(
             rt.get("started_at_once"),
@@ -555,7 +567,7 @@ def _baseline_lines(b: dict | None, title: str) -> list[str]:
         line += f" at {b['control_max_at_s']:.2f} s"
     if b.get("control_cpu_max_us") is not None:
         line += f", {b['control_cpu_max_us']:.0f} us in CPU time"
-    line += f"; jitter p99 {b['jitter_p99_us']:.1f} us"
+    line += f"; jitter p99 {b['jitter_p99_us']:.1f} us, max {b['jitter_max_us']:.0f} us"
     return [f"  {title}", line, *_overrun_lines(b, "      ")]
 
 
