@@ -322,7 +322,9 @@ def _realtime_run(sc_path: Path, out: Path, seconds: float, params: list[Path]) 
     scheduler report of it."""
     from tools.rig.hil import run_hil
 
+    stolen_before = _stolen_seconds()
     run_hil(str(sc_path), out, realtime=True, duration=seconds, gains=params, trace=None)
+    stolen_after = _stolen_seconds()
     sched = json.loads((out / "firmware_status.json").read_text())["scheduler"]
     jit = sched.get("jitter") or {}
     control = sched["tasks"]["control"]
@@ -335,6 +337,10 @@ def _realtime_run(sc_path: Path, out: Path, seconds: float, params: list[Path]) 
     return {
         "policy": sched.get("policy"),
         "cpu_latency": sched.get("cpu_latency"),
+        # the time the host ran something else on this machine's CPUs meanwhile
+        "stolen_ms": None
+        if stolen_before is None or stolen_after is None
+        else 1000.0 * (stolen_after - stolen_before),
         "overruns_by_task": by_task,
         "seconds": seconds,
         "ticks": sched["ticks"],
@@ -358,6 +364,16 @@ def _realtime_run(sc_path: Path, out: Path, seconds: float, params: list[Path]) 
         "control_budget_us": control["budget_us"],
         "load": sched["load"],
     }
+
+
+def _stolen_seconds() -> float | None:
+    """CPU seconds the hypervisor took from this (virtual) machine since boot, all CPUs
+    (``/proc/stat``'s steal column; None where there is none)."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
 
 
 def _cpu_seconds(pid: int) -> float | None:
@@ -499,7 +515,7 @@ def format_loop(r: dict) -> str:
             f"  start lateness      median {rt['late_median_us']:8.1f} us   p99 "
             f"{rt['late_p99_us']:8.1f} us   max {rt['late_max_us']:8.1f} us",
             f"  loop under {rt.get('policy') or 'an unrecorded policy'}, "
-            f"{rt.get('cpu_latency') or 'an unrecorded cpu latency request'}",
+            f"{rt.get('cpu_latency') or 'an unrecorded cpu latency request'}" + _stolen_text(rt),
             f"  overruns {overruns} (loop {rt['loop_overruns']}, tasks {rt['task_overruns']}), "
             f"missed deadlines {rt['missed_deadlines']}, slips {rt['task_slips']} "
             f"(goal: no overruns: {ok(overruns == 0)})",
@@ -555,6 +571,12 @@ def _overrun_lines(rt: dict, indent: str) -> list[str]:
     ]
 
 
+def _stolen_text(rt: dict) -> str:
+    """``"; the host took N ms of CPU meanwhile"`` where the machine counts it."""
+    ms = rt.get("stolen_ms")
+    return "" if ms is None else f"; the host took {ms:.0f} ms of the CPUs meanwhile"
+
+
 def _baseline_lines(b: dict | None, title: str) -> list[str]:
     """A real-time baseline's summary lines (none when it was not run)."""
     if b is None:
@@ -568,6 +590,7 @@ def _baseline_lines(b: dict | None, title: str) -> list[str]:
     if b.get("control_cpu_max_us") is not None:
         line += f", {b['control_cpu_max_us']:.0f} us in CPU time"
     line += f"; jitter p99 {b['jitter_p99_us']:.1f} us, max {b['jitter_max_us']:.0f} us"
+    line += _stolen_text(b)
     return [f"  {title}", line, *_overrun_lines(b, "      ")]
 
 
