@@ -67,6 +67,31 @@ def test_a_further_ceiling_binds_as_the_noise_does():
                       ceilings=[("gust", lambda th: 0.0, 0.0)])  # fmt: skip
 
 
+def test_a_floor_binds_from_below():
+    # the noise loose, the models would reach the cap at theta 0.65; a floor f = 0.5 - theta
+    # >= 0.1 (the undamped tether's decay, in the design) stops theta at 0.4
+    decays = _scalar_models([0.0, 0.3, 0.6])
+    floor = ("undamped", lambda th: 0.5 - float(th[0]), 0.1)
+    theta, info = mm.robust_row([0.1], decays, lambda th: 0.0 * th[0] + 1e-3, 1.0,
+                                mm.model_weights(3), floors=[floor])  # fmt: skip
+    assert theta[0] == pytest.approx(0.4, abs=2e-3)
+    assert info["undamped0"] == pytest.approx(0.4) and info["undamped"] >= 0.1 * (1 - 1e-9)
+    with pytest.raises(ValueError, match=r"floors\['undamped'\]: expected a limit > 0"):
+        mm.robust_row([0.1], decays, lambda th: 1e-3, 1.0, mm.model_weights(3),
+                      floors=[("undamped", lambda th: 1.0, -0.1)])  # fmt: skip
+
+
+def test_tether_damping_variant_moves_the_damping_alone():
+    v = load_vehicle()
+    u = mm.tether_damping_variant(v, 0.0)
+    assert u.data["tethers"]["damping_ratio"] == 0.0 != v.data["tethers"]["damping_ratio"]
+    # nothing else of the vehicle moves, and the vehicle given is not touched
+    rest = {k: x for k, x in u.data["tethers"].items() if k != "damping_ratio"}
+    assert rest == {k: x for k, x in v.data["tethers"].items() if k != "damping_ratio"}
+    assert all(u.data[k] == v.data[k] for k in v.data if k != "tethers")
+    assert load_vehicle().data["tethers"] == v.data["tethers"]
+
+
 def test_soft_min_cost_by_hand():
     # decays 0.1 (capped to 0.05), 0.02, -0.01 (x10: -0.1); weights 3, 1, 1
     c = mm.soft_min_cost(np.array([0.1, 0.02, -0.01]), np.array([3.0, 1.0, 1.0]))

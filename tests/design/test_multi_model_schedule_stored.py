@@ -2,7 +2,8 @@
 checked on the linear plant independently of the search that made it: the nominal loop
 decays at >= 0.02 /s (the issue's target) at the points and half-way between them, and
 benign vehicles of the example campaign (tools/experiments/results/campaign/kept/vehicles)
-that lqi-split's gains destabilise are held by it."""
+that lqi-split's gains destabilise are held by it; the nominal rolls no more in the cross
+gust than with lqi-split's gains, and decays at >= 0.02 /s on an undamped tether too."""
 
 from __future__ import annotations
 
@@ -84,3 +85,17 @@ def test_nominal_rolls_no_more_in_the_cross_gust_than_lqi_split(wind):
     mm_ = GainSchedule(read_parm(GAINS / "lqi-split-mm.parm"))
     for pitch in (5.0, 7.5, 10.0):
         assert _gust_roll(mm_, v, wind, pitch) <= 1.001 * _gust_roll(base, v, wind, pitch), pitch
+
+
+@pytest.mark.parametrize("wind", [4.0, 6.0, 8.0, 12.5, 20.0, 25.0])
+def test_nominal_decays_on_an_undamped_tether(wind):
+    """The search's undamped-tether floor, checked on the stored gains at schedule points:
+    the nominal on a tether with no axial damping (the study's low end; the vehicle file's
+    is 0.05) still decays at >= 0.02 /s. v4's stored row, searched without it, grew at
+    -0.29 /s at 6 m/s there (and -0.14 /s at 0.02: a limit cycle in turbulence)."""
+    from tools.design.multi_model import tether_damping_variant
+
+    v = tether_damping_variant(load_vehicle(), 0.0)
+    s = GainSchedule(read_parm(GAINS / "lqi-split-mm.parm"))
+    for pitch in (5.0, 7.5, 10.0):
+        assert interpolated_decay(s, v, wind, pitch, 150.0, 0.01) >= 0.02, pitch

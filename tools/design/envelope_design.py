@@ -1003,13 +1003,29 @@ def _robust_lateral(lin, trim, vehicles, kxz, anti, gains, c, ki, tu, names_z, w
         a_aug, _ = augmented_continuous(lin.A, lin.B, c, kd_, kp_, ki)
         return mm.gust_roll_rms(a_aug, b_v, b_vdot, roll_row, tau)
 
+    from plant_sim.trim import trim as trim_at
+
+    undamped = linearise(
+        trim_at(mm.tether_damping_variant(trim.vehicle), trim.wind_speed, trim.altitude, trim.pitch)
+    )
+
+    def undamped_decay_of(theta):  # the nominal on a tether with no axial damping
+        kd_, kp_ = law(theta)
+        return mm.loop_decay_continuous(undamped, c, kd_, kp_, ki)
+
     theta0 = kxz[2, anti].copy()
     # the nominal's roll in the cross gust no larger than the nominal design's: a search
     # for decay alone found rows that held more vehicles and rolled the nominal over in
     # turbulence (the example campaign's README, "lqi-split-mm", v3)
+    ceilings = [("gust_roll", gust_of, gust_of(theta0))]
+    # and on an undamped tether the nominal decays as the nominal's floor asks, or as the
+    # nominal design's row makes it (MM_TETHER_ZETA_LOW: v4 grew there at 6 m/s)
+    d_undamped = undamped_decay_of(theta0)
+    floors = [("undamped_tether_decay", undamped_decay_of,
+               min(mm.MM_NOMINAL_MIN_DECAY, d_undamped))] if d_undamped > 0 else []  # fmt: skip
     theta, info = mm.robust_row(theta0, decays_of, noise_of, noise_of(theta0),
                                 mm.model_weights(len(models)), warm=warm,
-                                ceilings=[("gust_roll", gust_of, gust_of(theta0))])  # fmt: skip
+                                ceilings=ceilings, floors=floors)  # fmt: skip
     return theta, info
 
 

@@ -41,9 +41,15 @@ from plant_sim.errors import TrimError
 MM_VEHICLES = 40
 #: their seed: the same seed, the same vehicles and the same gains
 MM_SEED = 2027
-#: the estimated numbers drawn, uniform over ``derived_ranges`` (the tether damping, the
-#: fifth number the study moves, does not enter the lateral loop's linear model)
+#: the estimated numbers drawn, uniform over ``derived_ranges``; the tether's damping, the
+#: fifth number the study moves, is held by a floor instead (MM_TETHER_ZETA_LOW)
 MM_PARAMS = ("cp_dx", "Cm_alpha", "Cn_beta", "CY_beta")
+#: the tether's axial damping ratio the lateral row must hold besides the vehicle file's:
+#: the low end of the study's range. The aft lines' differential stretch is a lateral
+#: mode, so the damping does enter the lateral loop: v4's row, searched on the file's
+#: 0.05 alone, grew at -0.136 /s at 6 m/s with 0.02 (a limit cycle, 47-49 % slack in
+#: turbulence) where lqi-split's row decays at 0.047 /s whatever the damping
+MM_TETHER_ZETA_LOW = 0.0
 #: decay (1/s) beyond which a model earns nothing more: the optimiser spends the gains on
 #: the models near or past the edge, not on making a well-damped one faster
 MM_CAP = 0.05
@@ -88,6 +94,7 @@ def robust_row(
     maxiter: int = 3000,
     warm=None,
     ceilings=(),
+    floors=(),
 ) -> tuple[np.ndarray, dict]:
     """The gain row maximising the soft minimum of the closed-loop decays over the models.
 
@@ -117,6 +124,10 @@ def robust_row(
         Further ceilings kept as the noise's is: ``(name, f, limit)``, ``f(theta) <= limit``
         (the nominal's gust response, :func:`gust_roll_rms`); ``info`` gets ``name + "0"``
         and ``name``.
+    floors : sequence of (name, callable, float)
+        Floors kept the same way: ``(name, f, limit)``, ``f(theta) >= limit > 0`` (the
+        decay of the nominal on an undamped tether, :func:`tether_damping_variant`);
+        ``info`` as for the ceilings.
 
     Returns
     -------
@@ -132,6 +143,9 @@ def robust_row(
         if not limit > 0:
             what = "noise_limit" if i == 0 else f"ceilings[{name!r}]"
             raise ValueError(f"{what}: expected a limit > 0, got {limit}")
+    for name, _, limit in floors:
+        if not limit > 0:
+            raise ValueError(f"floors[{name!r}]: expected a limit > 0, got {limit}")
     evaluations = 0
 
     def penalised(theta):
@@ -145,6 +159,7 @@ def robust_row(
         if short > 0.0:  # the ceilings' own cost (a gust's Lyapunov) is not spent here
             return cost + 100.0 * short + 100.0
         over = sum(max(0.0, min(f(theta) / (0.999 * lim) - 1.0, 1.0)) for _, f, lim in limits)
+        over += sum(max(0.0, min(1.0 - f(theta) / (1.001 * lim), 1.0)) for _, f, lim in floors)
         return cost + 100.0 * over
 
     best_x, best_f = theta0, penalised(theta0)
@@ -157,7 +172,8 @@ def robust_row(
         if r.fun < best_f:
             best_x, best_f = np.asarray(r.x, float), float(r.fun)
     d0, d1 = decays_of(theta0), decays_of(best_x)
-    if d1[0] < nominal_min or any(f(best_x) > lim * (1 + 1e-9) for _, f, lim in limits):
+    if (d1[0] < nominal_min or any(f(best_x) > lim * (1 + 1e-9) for _, f, lim in limits)
+            or any(f(best_x) < lim * (1 - 1e-9) for _, f, lim in floors)):  # fmt: skip
         best_x, d1 = theta0, d0  # no limit is ever given up
     info = {
         "cost0": soft_min_cost(d0, weights), "cost": soft_min_cost(d1, weights),
@@ -165,7 +181,7 @@ def robust_row(
         "nominal_decay0": float(d0[0]), "nominal_decay": float(d1[0]),
         "evaluations": evaluations,
     }  # fmt: skip
-    for name, f, _ in limits:
+    for name, f, _ in (*limits, *floors):
         info[name + "0"], info[name] = float(f(theta0)), float(f(best_x))
     return best_x, info
 
@@ -193,6 +209,17 @@ def sample_vehicles(vehicle, n: int = MM_VEHICLES, seed: int = MM_SEED) -> list:
             data[SECTIONS[key]][key] = float(lo + (hi - lo) * unit[k, j])
         out.append(parse_vehicle(data, f"{vehicle.source} multi-model sample {k}"))
     return out
+
+
+def tether_damping_variant(vehicle, damping_ratio: float = MM_TETHER_ZETA_LOW):
+    """``vehicle`` with its tether's axial damping ratio set to ``damping_ratio``."""
+    import copy
+
+    from plant_sim.vehicle import parse_vehicle
+
+    data = copy.deepcopy(vehicle.data)
+    data["tethers"]["damping_ratio"] = float(damping_ratio)
+    return parse_vehicle(data, f"{vehicle.source} with tether damping {damping_ratio:g}")
 
 
 def lateral_models(
