@@ -87,7 +87,6 @@ def test_nominal_rolls_no_more_in_the_cross_gust_than_lqi_split(wind):
         assert _gust_roll(mm_, v, wind, pitch) <= 1.001 * _gust_roll(base, v, wind, pitch), pitch
 
 
-@pytest.mark.xfail(strict=False, reason="the stored file is still v4's, searched without it")
 @pytest.mark.parametrize("wind", [4.0, 6.0, 8.0, 12.5, 20.0, 25.0])
 def test_nominal_decays_on_an_undamped_tether(wind):
     """The search's undamped-tether floor, checked on the stored gains at schedule points:
