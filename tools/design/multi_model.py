@@ -19,8 +19,11 @@ chosen to maximise a soft minimum of the closed-loop decay over a set of vehicle
 from those ranges, the nominal among them, with the nominal's own sensor-noise command as
 a ceiling (so the gains are no noisier on the winches than the design they replace), and
 the nominal's RMS roll in the Dryden gust across the wind as another (:func:`gust_roll_rms`:
-a search for decay alone held more vehicles and rolled the nominal over in turbulence). The
-longitudinal loop, the integrators and the feed-forward are the nominal design's.
+a search for decay alone held more vehicles and rolled the nominal over in turbulence), and
+the nominal on an undamped tether's decay as a floor (:func:`tether_damping_variant`: a
+search on the vehicle file's tether alone found rows that lean on its damping, and limit
+cycled at 6 m/s on zeta 0.02). The longitudinal loop, the integrators and the feed-forward
+are the nominal design's.
 
 :func:`robust_row` is the algorithm alone (arrays and callables in, a row out), tested
 beside itself on a problem with a hand answer; :func:`sample_vehicles` and
