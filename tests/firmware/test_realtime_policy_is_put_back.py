@@ -8,6 +8,7 @@ import multiprocessing
 import os
 import struct
 import threading
+from pathlib import Path
 
 import pytest
 
@@ -140,9 +141,19 @@ def _kernel_latency() -> int:
         return struct.unpack("=i", f.read(4))[0]
 
 
+def _holding_the_device() -> bool:
+    """Whether this process has the PM QoS file open (its request stands while it does)."""
+    fds = Path("/proc/self/fd")
+    return any(os.path.realpath(fds / fd) == CPU_LATENCY_DEVICE for fd in os.listdir(fds))
+
+
 @pytest.mark.skipif(not os.access(CPU_LATENCY_DEVICE, os.W_OK), reason="no PM QoS device here")
 def test_the_kernel_holds_the_request_for_the_block_only():
-    before = _kernel_latency()
+    # The kernel keeps the least of all requests, so another process's real-time loop may
+    # hold one too (the suite runs on two workers): inside, 0 is the least whatever else
+    # is held; after, the request is gone when this process no longer has the file open.
+    assert not _holding_the_device()
     with cpu_latency_request(0):
         assert _kernel_latency() == 0
-    assert _kernel_latency() == before != 0
+        assert _holding_the_device()
+    assert not _holding_the_device()
