@@ -65,3 +65,26 @@ def test_range_follows_the_nominal_vehicle():
 def test_derived_misuse_is_a_campaign_error(key, spec, words):
     with pytest.raises(CampaignError, match=words):
         campaign(key=key, spec=spec)
+
+
+def test_vehicle_option_replaces_the_files_nominal_and_is_in_the_rerun_command():
+    paper = str(VEHICLES_DIR / "bat_paper.toml")
+    c = load_campaign("tools/experiments/campaigns/example.toml", vehicle=paper)
+    default = load_campaign("tools/experiments/campaigns/example.toml")
+    # the nominal is bat_paper's, so are the derived ranges and every run's vehicle
+    assert c.vehicle_data == load_vehicle(paper).data != default.vehicle_data
+    r = derived_ranges(load_vehicle(paper))["Cn_beta"]
+    assert (c.perturb["aero.Cn_beta"].params["low"], c.perturb["aero.Cn_beta"].params["high"]) == (
+        r.low,
+        r.high,
+    )
+    assert sample_run(c, 0).vehicle["aero"] != sample_run(default, 0).vehicle["aero"]
+    # a resumed --out refuses a campaign of the other vehicle (its identity differs)
+    assert c.identity() != default.identity()
+    assert f"--vehicle {paper} --only 7 --out X" in c.rerun_command("X", 7)
+    assert "--vehicle" not in default.rerun_command("X", 7)
+
+
+def test_vehicle_option_naming_no_file_is_a_campaign_error():
+    with pytest.raises(CampaignError, match="--vehicle: nope.toml: no such vehicle file"):
+        load_campaign("tools/experiments/campaigns/example.toml", vehicle="nope.toml")

@@ -17,7 +17,7 @@ from rig_files import DATA, REPO, session_params
 
 from firmware.failsafe import rule_table
 from firmware.parameters import read_layers, read_parm
-from tools.experiments.fault_table import FAULT_START, FAULT_TABLE, run_case
+from tools.experiments.fault_table import FAULT_START, FAULT_TABLE, run_case, run_table
 from tools.experiments.turbulence import KEPT_GAINS, KEPT_LAYERS
 
 
@@ -143,3 +143,16 @@ def test_case_flown_again_into_its_folder_flies_the_new_parameters(gains, tmp_pa
     second = run_case(case, slower, tmp_path)
     assert read_parm(tmp_path / "gains.parm")["TG_GAIN"] == 0.5
     assert second["detected_after_s"] > first["detected_after_s"]
+
+
+def test_table_report_names_the_gain_schedule_and_the_layers_it_flew(tmp_path_factory, tmp_path):
+    """``faults.md`` says which schedule the table flew (a stored result without it could
+    not be told apart from another design's) and which layers over it."""
+    g, _ = session_params(tmp_path_factory, DATA / "quantised_steps.toml")
+    layer = tmp_path / "debug.parm"
+    layer.write_text("SCHED_DEBUG 0\n")
+    rows = run_table(tmp_path / "t", str(g), ["bus_junk"], progress=lambda s: None, layers=[layer])
+    assert [r["case"] for r in rows] == ["bus_junk"]
+    md = (tmp_path / "t" / "faults.md").read_text()
+    assert f"Gain schedule: `{g}`." in md
+    assert f"Parameter layers over the gains: `{layer}`." in md

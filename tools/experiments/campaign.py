@@ -35,7 +35,7 @@ import time
 import tomllib
 import traceback
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -263,10 +263,13 @@ class Campaign:
     steps: tuple[Template, ...] = ()
     faults: tuple[Template, ...] = ()
     success: dict = field(default_factory=dict)
+    overrides: tuple[str, ...] = ()  # the command line's --seed / --vehicle, to re-run with
 
     def rerun_command(self, out: Path, index: int) -> str:
         """The command that flies run ``index`` of this campaign again, alone."""
-        return f"lta campaign {self.path} --only {index} --out {out}"
+        return " ".join(
+            ["lta campaign", str(self.path), *self.overrides, f"--only {index} --out {out}"]
+        )
 
     @property
     def last_setpoint_time(self) -> float:
@@ -464,8 +467,11 @@ def parse_campaign(data: dict, path: str = "<dict>") -> Campaign:
     )
 
 
-def load_campaign(path: str | Path, seed: int | None = None) -> Campaign:
-    """Read and validate a campaign file (``seed`` overrides ``[campaign] seed``)."""
+def load_campaign(
+    path: str | Path, seed: int | None = None, vehicle: str | Path | None = None
+) -> Campaign:
+    """Read and validate a campaign file (``seed`` overrides ``[campaign] seed``, ``vehicle``
+    the nominal vehicle file of ``[vehicle] file``, relative to the working directory)."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -473,9 +479,16 @@ def load_campaign(path: str | Path, seed: int | None = None) -> Campaign:
         raise CampaignError(f"{path}: cannot read campaign file ({exc.strerror})") from None
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise CampaignError(f"{path}: not a valid TOML file ({exc})") from None
+    overrides = []
     if seed is not None:
         data.setdefault("campaign", {})["seed"] = seed
-    return parse_campaign(data, str(path))
+        overrides.append(f"--seed {seed}")
+    if vehicle is not None:
+        if not Path(vehicle).is_file():
+            raise CampaignError(f"--vehicle: {vehicle}: no such vehicle file (expected a .toml)")
+        data.setdefault("vehicle", {})["file"] = str(Path(vehicle).resolve())
+        overrides.append(f"--vehicle {vehicle}")
+    return replace(parse_campaign(data, str(path)), overrides=tuple(overrides))
 
 
 # ------------------------------------------------------------------------ sampling
@@ -1063,7 +1076,7 @@ def run_only(campaign: Campaign, out: Path, index: int, gains: str | None = None
 
 
 def _handler(args) -> int:
-    campaign = load_campaign(args.file, seed=args.seed)
+    campaign = load_campaign(args.file, seed=args.seed, vehicle=args.vehicle)
     out = Path(args.out)
     if args.only is not None:
         print(f"lta campaign: run {args.only} of {args.file} alone -> {out}")
@@ -1125,6 +1138,9 @@ def add_parser(subparsers):
     p.add_argument("--only", type=nonnegative_int, default=None,
                    help="re-run run I alone, in this process, into OUT/run_IIIII/")  # fmt: skip
     p.add_argument("--seed", type=nonnegative_int, default=None, help="override [campaign] seed")
+    p.add_argument("--vehicle", default=None,
+                   help="nominal vehicle .toml (overrides [vehicle] file; the derived ranges "
+                        "and the designed gains are this vehicle's)")  # fmt: skip
     p.add_argument(
         "--params",
         action="append",

@@ -422,12 +422,19 @@ def run_table(
         w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
+    schedule = (
+        f"`{gains}`"
+        if gains is not None
+        else "the default design (the paper's), made for the table's scenario"
+    )
     md = [
         "# Failsafe table, rehearsed",
         "",
         f"Each case: hold at 150 m, {BASE_WIND if wind is None else wind:g} "
         f"m/s; the fault from t = {FAULT_START:g} s for its "
         "duration (scenario in `<case>/scenario.toml`, plot in `<case>/<case>.png`).",
+        "",
+        f"Gain schedule: {schedule}.",
         *(
             ["", "Parameter layers over the gains: " + ", ".join(f"`{x}`" for x in layers) + "."]
             if layers
