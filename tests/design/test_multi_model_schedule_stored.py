@@ -1,9 +1,11 @@
-"""The stored lqi-split-mm schedule (tools/design/results/compare/gains/lqi-split-mm.parm),
-checked on the linear plant independently of the search that made it: the nominal loop
-decays at >= 0.02 /s (the issue's target) at the points and half-way between them, and
-benign vehicles of the example campaign (tools/experiments/results/campaign/kept/vehicles)
-that lqi-split's gains destabilise are held by it; the nominal rolls no more in the cross
-gust than with lqi-split's gains, and decays at >= 0.02 /s on an undamped tether too."""
+"""The stored lqi-split-mm schedules (tools/design/results/compare/gains/lqi-split-mm.parm,
+and lqi-split-mm-bat_paper.parm for the second vehicle), checked on the linear plant
+independently of the search that made them: the nominal loop decays at >= 0.02 /s (the
+issue's target) at the points and half-way between them, and benign vehicles of the example
+campaign (tools/experiments/results/campaign/kept/vehicles, and bat_paper/lqi-split/vehicles)
+that the vehicle's lqi-split gains destabilise are held by it; the nominal rolls no more in
+the cross gust than with lqi-split's gains. bat35's nominal decays at >= 0.02 /s on an
+undamped tether too; bat_paper's does not (+0.008 /s at 6 m/s: the campaign README)."""
 
 from __future__ import annotations
 
@@ -18,38 +20,52 @@ from tools.design.envelope_design import interpolated_decay
 
 REPO = Path(__file__).resolve().parents[2]
 GAINS = REPO / "tools" / "design" / "results" / "compare" / "gains"
-VEHICLES = REPO / "tools" / "experiments" / "results" / "campaign" / "kept" / "vehicles"
+CAMPAIGN = REPO / "tools" / "experiments" / "results" / "campaign"
+VEHICLE_FILES = REPO / "plant_sim" / "vehicles"
+
+#: per vehicle: its file (None: the default, bat35), its lqi-split and lqi-split-mm
+#: schedules, a campaign's true vehicles, and benign vehicles (lines-held growth <= 0.05
+#: /s) of that campaign that the lqi-split gains leave unstable at 10 deg at their run's
+#: wind (the campaign README: 95 of bat_paper's 152, 79 of them held by its mm schedule)
+VEHICLES = {
+    "bat35": (None, "lqi-split.parm", "lqi-split-mm.parm", CAMPAIGN / "kept" / "vehicles",
+              (5, 16, 32, 41)),
+    "bat_paper": (VEHICLE_FILES / "bat_paper.toml", "lqi-split-bat_paper.parm",
+                  "lqi-split-mm-bat_paper.parm", CAMPAIGN / "bat_paper" / "lqi-split" / "vehicles",
+                  (53, 105, 128, 158)),
+}  # fmt: skip
 
 
-def _wind(run: int) -> float:
+def _wind(vehicles: Path, run: int) -> float:
     import csv
 
-    with (VEHICLES.parent / "runs.csv").open() as f:
+    with (vehicles.parent / "runs.csv").open() as f:
         for r in csv.DictReader(f):
             if int(r["index"]) == run:
                 return float(r["wind_mps"])
     raise AssertionError(run)
 
 
+def _schedules(name: str):
+    _, base, mm, _, _ = VEHICLES[name]
+    return GainSchedule(read_parm(GAINS / base)), GainSchedule(read_parm(GAINS / mm))
+
+
+@pytest.mark.parametrize("name", VEHICLES)
 @pytest.mark.parametrize("wind", [4.0, 7.75, 10.25, 13.75, 18.75, 25.0])
-def test_nominal_decays_at_points_and_between(wind):
-    s = GainSchedule(read_parm(GAINS / "lqi-split-mm.parm"))
-    v = load_vehicle()
+def test_nominal_decays_at_points_and_between(name, wind):
+    _, s = _schedules(name)
+    v = load_vehicle(VEHICLES[name][0])
     for pitch in (5.0, 6.25, 7.5, 8.75, 10.0):
         assert interpolated_decay(s, v, wind, pitch, 150.0, 0.01) >= 0.02, (wind, pitch)
 
 
-#: benign vehicles (lines-held growth <= 0.05 /s) that lqi-split's interpolated gains leave
-#: unstable at 10 deg at their run's wind (campaign README)
-RUNS = (5, 16, 32, 41)
-
-
-@pytest.mark.parametrize("run", RUNS)
-def test_benign_vehicles_lqi_split_loses_are_held(run):
-    v = load_vehicle(VEHICLES / f"run_{run:05d}.toml")
-    w = _wind(run)
-    base = GainSchedule(read_parm(GAINS / "lqi-split.parm"))
-    mm = GainSchedule(read_parm(GAINS / "lqi-split-mm.parm"))
+@pytest.mark.parametrize(("name", "run"), [(n, r) for n, c in VEHICLES.items() for r in c[4]])
+def test_benign_vehicles_lqi_split_loses_are_held(name, run):
+    vehicles = VEHICLES[name][3]
+    v = load_vehicle(vehicles / f"run_{run:05d}.toml")
+    w = _wind(vehicles, run)
+    base, mm = _schedules(name)
     assert interpolated_decay(base, v, w, 10.0, 150.0, 0.01) < 0.0
     for pitch in (5.0, 7.5, 10.0):
         assert interpolated_decay(mm, v, w, pitch, 150.0, 0.01) > 0.0, pitch
@@ -75,14 +91,14 @@ def _gust_roll(sched, v, wind, pitch_deg):
                             mm.gust_time_constant(tr))  # fmt: skip
 
 
+@pytest.mark.parametrize("name", VEHICLES)
 @pytest.mark.parametrize("wind", [6.0, 12.5, 20.0])
-def test_nominal_rolls_no_more_in_the_cross_gust_than_lqi_split(wind):
+def test_nominal_rolls_no_more_in_the_cross_gust_than_lqi_split(name, wind):
     """The search's gust ceiling, checked on the stored gains at schedule points: the
     nominal's RMS roll in the Dryden cross gust no larger than with lqi-split's (the row
     v3 found without it rolled the shroud over at 8 m/s)."""
-    v = load_vehicle()
-    base = GainSchedule(read_parm(GAINS / "lqi-split.parm"))
-    mm_ = GainSchedule(read_parm(GAINS / "lqi-split-mm.parm"))
+    v = load_vehicle(VEHICLES[name][0])
+    base, mm_ = _schedules(name)
     for pitch in (5.0, 7.5, 10.0):
         assert _gust_roll(mm_, v, wind, pitch) <= 1.001 * _gust_roll(base, v, wind, pitch), pitch
 
