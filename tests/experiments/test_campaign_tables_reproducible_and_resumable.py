@@ -134,6 +134,17 @@ def test_resumed_campaign_equals_uninterrupted(baseline, cluster, tmp_path, caps
     assert (out / RUNS_CSV).read_text().startswith(first)
 
 
+def test_only_rerun_with_a_relative_out_as_the_report_prints_it(baseline, capsys, monkeypatch):
+    """The worst-runs table's re-run command names --out as given (often relative); the
+    run's scenario then must not resolve its vehicle file against the run folder again."""
+    src, out, _ = baseline
+    monkeypatch.chdir(out.parent)
+    rc = main(["campaign", str(src), "--only", "1", "--out", out.name])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "identical to the campaign's row 1" in text, text
+
+
 def test_only_rerun_gives_the_campaign_row_and_metrics_by_hand(baseline, capsys):
     src, out, _ = baseline
     rc = main(["campaign", str(src), "--only", "2", "--out", str(out)])

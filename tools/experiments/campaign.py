@@ -737,7 +737,9 @@ def run_one(
             tmp = tempfile.TemporaryDirectory(prefix="lta-campaign-")
             run_dir = Path(tmp.name)
         else:
-            run_dir = Path(keep_dir)
+            # absolute: the scenario resolves its vehicle file against its own folder, so a
+            # relative --out (as the report's re-run commands print it) would be doubled
+            run_dir = Path(keep_dir).resolve()
             run_dir.mkdir(parents=True, exist_ok=True)
         vpath = run_dir / "vehicle.toml"
         vpath.write_text(text)
