@@ -2,6 +2,8 @@
 axial damping ratio uniformly over the ranges lta sensitivity gives for the campaign's
 nominal vehicle (bat35 or another file)."""
 
+from pathlib import Path
+
 import pytest
 
 from plant_sim.force_ratio import VEHICLES_DIR
@@ -88,3 +90,26 @@ def test_vehicle_option_replaces_the_files_nominal_and_is_in_the_rerun_command()
 def test_vehicle_option_naming_no_file_is_a_campaign_error():
     with pytest.raises(CampaignError, match="--vehicle: nope.toml: no such vehicle file"):
         load_campaign("tools/experiments/campaigns/example.toml", vehicle="nope.toml")
+
+
+def test_vehicle_option_identity_is_the_same_in_another_checkout(tmp_path, monkeypatch):
+    """The stored campaigns flown with --vehicle (results/campaign/bat_paper/) must re-run in
+    a checkout at another path: the identity holds the vehicle's path as the campaign file
+    reads it, relative to that file, not this machine's absolute path."""
+    import shutil
+
+    example = VEHICLES_DIR.parents[1] / "tools" / "experiments" / "campaigns" / "example.toml"
+
+    ids = []
+    for where in ("a", "b/deeper"):
+        root = tmp_path / where
+        (root / "campaigns").mkdir(parents=True)
+        (root / "vehicles").mkdir()
+        shutil.copy(example, root / "campaigns")
+        shutil.copy(VEHICLES_DIR / "bat_paper.toml", root / "vehicles")
+        monkeypatch.chdir(root)  # --vehicle given relative to the working directory
+        c = load_campaign("campaigns/example.toml", vehicle="vehicles/bat_paper.toml")
+        assert c.data["vehicle"]["file"] == "../vehicles/bat_paper.toml"
+        assert Path(c.vehicle_file).resolve() == (root / "vehicles" / "bat_paper.toml").resolve()
+        ids.append(c.identity())
+    assert ids[0] == ids[1]

@@ -486,7 +486,10 @@ def load_campaign(
     if vehicle is not None:
         if not Path(vehicle).is_file():
             raise CampaignError(f"--vehicle: {vehicle}: no such vehicle file (expected a .toml)")
-        data.setdefault("vehicle", {})["file"] = str(Path(vehicle).resolve())
+        # relative to the campaign file, as [vehicle] file is read: the identity (which
+        # holds it) is then the same in any checkout, and a stored campaign re-runs there
+        rel = os.path.relpath(Path(vehicle).resolve(), Path(path).resolve().parent)
+        data.setdefault("vehicle", {})["file"] = Path(rel).as_posix()
         overrides.append(f"--vehicle {vehicle}")
     return replace(parse_campaign(data, str(path)), overrides=tuple(overrides))
 
