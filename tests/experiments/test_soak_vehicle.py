@@ -30,6 +30,7 @@ def test_the_plan_is_the_same_but_for_the_vehicle_file():
 def test_the_soak_flies_the_vehicle_given(tmp_path):
     s = run_lockstep_soak(0.01, 1, tmp_path, gains=str(GAINS), vehicle=str(BAT_PAPER))
     assert s["error"] is None and Path(s["vehicle"]) == BAT_PAPER
+    assert s["gains"] == str(GAINS)  # the summary names the schedule it flew
     first = (tmp_path / "truth.csv").read_text().splitlines()[:2]
     names, row = first[0].split(","), np.array(first[1].split(","), dtype=float)
     fore = row[names.index("tension_fore_N")]

@@ -320,6 +320,8 @@ def run_lockstep_soak(
         "seed": seed,
         "turbulence_scale": float(scale),
         "vehicle": sc.vehicle_file or "default",
+        # the schedule flown: a soak's verdict is the schedule's as much as the layers'
+        "gains": str(gains) if gains else "designed",
         "params": [str(p) for p in layers],
         "wall_seconds": wall,
         "x_realtime": flown_h * 3600.0 / wall if wall > 0 else math.inf,
@@ -389,6 +391,7 @@ def format_soak(s: dict) -> str:
         + f" in {s['wall_seconds']:.0f} s "
         f"({s['x_realtime']:.1f}x real time), seed {s['seed']}, Dryden scale "
         f"{s.get('turbulence_scale', TURBULENCE):g}"
+        + (f", --gains {s['gains']}" if s.get("gains", "designed") != "designed" else "")
         + (f", --params {' '.join(s['params'])}" if s.get("params") else ""),
         f"  error: {s['error'] or 'none'}",
     ]
