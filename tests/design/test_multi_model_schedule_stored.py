@@ -10,29 +10,38 @@ undamped tether too; bat_paper's does not (+0.008 /s at 6 m/s: the campaign READ
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
 from firmware.gain_schedule import GainSchedule
 from firmware.parameters import read_parm
+from plant_sim.force_ratio import VEHICLES_DIR
 from plant_sim.vehicle import load_vehicle
 from tools.design.envelope_design import interpolated_decay
 
 REPO = Path(__file__).resolve().parents[2]
 GAINS = REPO / "tools" / "design" / "results" / "compare" / "gains"
 CAMPAIGN = REPO / "tools" / "experiments" / "results" / "campaign"
-VEHICLE_FILES = REPO / "plant_sim" / "vehicles"
 
-#: per vehicle: its file (None: the default, bat35), its lqi-split and lqi-split-mm
-#: schedules, a campaign's true vehicles, and benign vehicles (lines-held growth <= 0.05
-#: /s) of that campaign that the lqi-split gains leave unstable at 10 deg at their run's
-#: wind (the campaign README: 95 of bat_paper's 152, 79 of them held by its mm schedule)
+
+class Case(NamedTuple):
+    vehicle: Path | None  # the vehicle file (None: the default, bat35)
+    split: str  # its lqi-split schedule (in GAINS)
+    mm: str  # its lqi-split-mm schedule
+    vehicles: Path  # a campaign's true vehicles
+    runs: tuple[int, ...]  # benign ones the lqi-split gains leave unstable (below)
+
+
+#: per vehicle; ``runs`` are benign vehicles (lines-held growth <= 0.05 /s) of the campaign
+#: that the lqi-split gains leave unstable at 10 deg at their run's wind (the campaign
+#: README: 95 of bat_paper's 152, 79 of them held by its mm schedule)
 VEHICLES = {
-    "bat35": (None, "lqi-split.parm", "lqi-split-mm.parm", CAMPAIGN / "kept" / "vehicles",
-              (5, 16, 32, 41)),
-    "bat_paper": (VEHICLE_FILES / "bat_paper.toml", "lqi-split-bat_paper.parm",
-                  "lqi-split-mm-bat_paper.parm", CAMPAIGN / "bat_paper" / "lqi-split" / "vehicles",
-                  (53, 105, 128, 158)),
+    "bat35": Case(None, "lqi-split.parm", "lqi-split-mm.parm", CAMPAIGN / "kept" / "vehicles",
+                  (5, 16, 32, 41)),
+    "bat_paper": Case(VEHICLES_DIR / "bat_paper.toml", "lqi-split-bat_paper.parm",
+                      "lqi-split-mm-bat_paper.parm",
+                      CAMPAIGN / "bat_paper" / "lqi-split" / "vehicles", (53, 105, 128, 158)),
 }  # fmt: skip
 
 
@@ -47,22 +56,22 @@ def _wind(vehicles: Path, run: int) -> float:
 
 
 def _schedules(name: str):
-    _, base, mm, _, _ = VEHICLES[name]
-    return GainSchedule(read_parm(GAINS / base)), GainSchedule(read_parm(GAINS / mm))
+    c = VEHICLES[name]
+    return GainSchedule(read_parm(GAINS / c.split)), GainSchedule(read_parm(GAINS / c.mm))
 
 
 @pytest.mark.parametrize("name", VEHICLES)
 @pytest.mark.parametrize("wind", [4.0, 7.75, 10.25, 13.75, 18.75, 25.0])
 def test_nominal_decays_at_points_and_between(name, wind):
     _, s = _schedules(name)
-    v = load_vehicle(VEHICLES[name][0])
+    v = load_vehicle(VEHICLES[name].vehicle)
     for pitch in (5.0, 6.25, 7.5, 8.75, 10.0):
         assert interpolated_decay(s, v, wind, pitch, 150.0, 0.01) >= 0.02, (wind, pitch)
 
 
-@pytest.mark.parametrize(("name", "run"), [(n, r) for n, c in VEHICLES.items() for r in c[4]])
+@pytest.mark.parametrize(("name", "run"), [(n, r) for n, c in VEHICLES.items() for r in c.runs])
 def test_benign_vehicles_lqi_split_loses_are_held(name, run):
-    vehicles = VEHICLES[name][3]
+    vehicles = VEHICLES[name].vehicles
     v = load_vehicle(vehicles / f"run_{run:05d}.toml")
     w = _wind(vehicles, run)
     base, mm = _schedules(name)
@@ -97,7 +106,7 @@ def test_nominal_rolls_no_more_in_the_cross_gust_than_lqi_split(name, wind):
     """The search's gust ceiling, checked on the stored gains at schedule points: the
     nominal's RMS roll in the Dryden cross gust no larger than with lqi-split's (the row
     v3 found without it rolled the shroud over at 8 m/s)."""
-    v = load_vehicle(VEHICLES[name][0])
+    v = load_vehicle(VEHICLES[name].vehicle)
     base, mm_ = _schedules(name)
     for pitch in (5.0, 7.5, 10.0):
         assert _gust_roll(mm_, v, wind, pitch) <= 1.001 * _gust_roll(base, v, wind, pitch), pitch

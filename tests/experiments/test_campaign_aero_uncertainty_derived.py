@@ -98,7 +98,7 @@ def test_vehicle_option_identity_is_the_same_in_another_checkout(tmp_path, monke
     reads it, relative to that file, not this machine's absolute path."""
     import shutil
 
-    example = VEHICLES_DIR.parents[1] / "tools" / "experiments" / "campaigns" / "example.toml"
+    example = Path(__file__).resolve().parents[2] / "tools/experiments/campaigns/example.toml"
 
     ids = []
     for where in ("a", "b/deeper"):
@@ -110,6 +110,6 @@ def test_vehicle_option_identity_is_the_same_in_another_checkout(tmp_path, monke
         monkeypatch.chdir(root)  # --vehicle given relative to the working directory
         c = load_campaign("campaigns/example.toml", vehicle="vehicles/bat_paper.toml")
         assert c.data["vehicle"]["file"] == "../vehicles/bat_paper.toml"
-        assert Path(c.vehicle_file).resolve() == (root / "vehicles" / "bat_paper.toml").resolve()
+        assert c.vehicle_file == str(Path("vehicles") / "bat_paper.toml")  # folded, relative
         ids.append(c.identity())
     assert ids[0] == ids[1]

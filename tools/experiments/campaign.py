@@ -375,7 +375,7 @@ def parse_campaign(data: dict, path: str = "<dict>") -> Campaign:
         vp = Path(vfile)
         if not vp.is_absolute():
             vp = Path(path).parent / vp
-        vfile = str(vp)
+        vfile = os.path.normpath(vp)  # --vehicle's is relative to the file: "../../x" folded
     nominal = load_vehicle(vfile or None)
     perturb = {}
     pt = veh.get("perturb", {})
